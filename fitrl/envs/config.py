@@ -1,0 +1,132 @@
+"""Physical and episode parameters of the simulator, SI units, one place for every constant.
+
+The contact values are the measured ones of SIMULATOR.md; the episode values are the paper's
+(§3.2, Table 2, Eq. 15). Configs (YAML) may speak millimetres; they are converted once in
+:func:`fitrl.config.env_config_from_dict`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+#: Largest |fit amount| the contact model is validated for (m); beyond it is not a "fit".
+MAX_ABS_FIT = 0.2e-3
+
+
+@dataclass(frozen=True)
+class GeometryConfig:
+    shape: str = "irregular_hexagon"
+    diameter: float = 10e-3  # circumscribed diameter of the peg, d_p (m)
+    peg_height: float = 5e-3
+    hole_depth: float = 5.5e-3  # a little deeper than the success depth, so success precedes the floor
+    chamfer: float = 0.1e-3  # 45° chamfer size on the hole edge; 0 = no chamfer (paper G7)
+    wall_thickness: float = 2e-3
+    top_face_thickness: float = 20e-6  # stiff top face, set back by the chamfer (SIMULATOR.md)
+    deform: str = "none"  # none | bulge | taper  (paper G8, deformed peg)
+    deform_size: float = 10e-6  # radial size of the bulge / taper (m)
+    density: float = 7850.0  # steel
+    round_sides: int = 24
+
+    def __post_init__(self) -> None:
+        if self.deform not in ("none", "bulge", "taper"):
+            raise ValueError(f"deform must be one of none, bulge, taper; got {self.deform!r}")
+        if not 0.0 <= self.chamfer <= 1e-3:
+            raise ValueError(f"chamfer {self.chamfer} m outside [0, 1e-3] m")
+        if not 0.0 <= self.deform_size <= 0.1e-3:
+            raise ValueError(f"deform_size {self.deform_size} m outside [0, 1e-4] m")
+        if not self.hole_depth >= self.peg_height > 0:
+            raise ValueError(
+                f"need hole_depth >= peg_height > 0, got {self.hole_depth} and {self.peg_height}"
+            )
+
+
+@dataclass(frozen=True)
+class ContactConfig:
+    """Measured MuJoCo settings for 10 µm fits (SIMULATOR.md, 'Contact parameters that work')."""
+
+    timestep: float = 2e-4
+    substeps: int = 25  # one control step = 5 ms
+    iterations: int = 50
+    ls_iterations: int = 20
+    tolerance: float = 1e-10
+    wall_solref: tuple[float, float] = (0.0008, 1.0)  # refit for the one-piece side: 71 N/mm
+    wall_solimp: tuple[float, ...] = (0.9, 0.95, 0.001, 0.5, 2.0)
+    stiff_solref: tuple[float, float] = (0.0004, 1.0)
+    friction: float = 0.2
+
+
+@dataclass(frozen=True)
+class CupConfig:
+    """Compliant suction cup between the flange and the peg (position-actuated joints)."""
+
+    k_lateral: float = 5000.0  # N/m
+    k_axial: float = 5000.0  # N/m
+    k_rot: float = 2.0  # Nm/rad
+    damping_ratio: float = 1.0  # kv = 2·ζ·sqrt(k·m), ≈ critical
+    rot_armature: float = 1e-7
+    sensor_lever: float = 40e-3  # O_S above the peg bottom (F/T sensor on the flange, above the cup)
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """Two orthogonal side cameras (paper Fig. 3): cam1 looks along +y, cam2 along +x."""
+
+    scale_px_per_mm: float = 100.0
+    width: int = 640
+    height: int = 480
+    distance: float = 0.15  # camera to hole axis (m)
+    elevation: float = 0.5e-3  # optical axis height above the hole mouth (m)
+
+    def __post_init__(self) -> None:
+        if not self.scale_px_per_mm > 0:
+            raise ValueError(f"camera scale must be > 0 px/mm, got {self.scale_px_per_mm}")
+        if self.width < 16 or self.height < 16:
+            raise ValueError(f"camera resolution must be >= 16 px, got {self.width}x{self.height}")
+
+    @property
+    def fovy_deg(self) -> float:
+        """Vertical field of view that gives ``scale_px_per_mm`` at the hole axis."""
+        half_h = 0.5 * self.height / (self.scale_px_per_mm * 1e3)
+        return float(np.degrees(2.0 * np.arctan(half_h / self.distance)))
+
+
+@dataclass(frozen=True)
+class EpisodeConfig:
+    """Paper §3.2 / Table 2 / Eq. 15, METHOD.md §2."""
+
+    success_depth: float = 5e-3  # H
+    force_limit: tuple[float, ...] = (2.0, 2.0, 5.0, 0.2, 0.2, 0.2)  # |F'_S| bounds (N, Nm)
+    vision_limit: tuple[float, ...] = (60.0, 60.0, 5.0, 5.0)  # |V_P| bounds (px, px, °, °)
+    max_steps: int = 150  # T_max
+    max_step_translation: float = 1e-4  # |Δp| clamp (m)
+    max_step_rotation_deg: float = 0.2  # |Δθ| clamp
+    start_gap: float = 0.2e-3  # peg bottom above the hole mouth at reset (m)
+    k_insert_per_mm: float = 2.0  # k_i
+    k_force: float = 0.2  # k_F (1/N)
+    k_moment: float = 2.0  # k_M (1/Nm)
+    step_penalty: float = 0.05  # k_stp
+    success_reward: float = 20.0  # k_s
+    failure_reward: float = -10.0  # k_f
+    fault_speed: float = 0.5  # peg speed (m/s) that counts as an ejection
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    geometry: GeometryConfig = field(default_factory=GeometryConfig)
+    contact: ContactConfig = field(default_factory=ContactConfig)
+    cup: CupConfig = field(default_factory=CupConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    episode: EpisodeConfig = field(default_factory=EpisodeConfig)
+
+
+def check_fit_amount(fit: float) -> float:
+    """Validate a fit amount f (m) and return it as float."""
+    f = float(fit)
+    if not np.isfinite(f) or abs(f) > MAX_ABS_FIT:
+        raise ValueError(
+            f"fit amount {fit!r} m ({f * 1e3:.4g} mm) outside the physically sensible range "
+            f"[-{MAX_ABS_FIT * 1e3:g}, {MAX_ABS_FIT * 1e3:g}] mm"
+        )
+    return f

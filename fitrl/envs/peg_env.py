@@ -1,0 +1,323 @@
+"""The batched precision peg-in-hole env as a ``torchrl.envs.EnvBase`` (``batch_size=[N]``).
+
+Action: a 6-D flange pose increment [Δx, Δy, Δz (m), Δα, Δβ, Δγ (rad)] in the hole frame, rotation
+about the flange origin O_R (the cup pivot at the peg top), clipped per component to the step limits
+(METHOD.md §3: 1e-4 m, 0.2°). The controllers of :mod:`fitrl.transforms` map gains to this.
+
+Observations (float32 unless noted):
+
+=============================  ======  =============================================================
+key                            shape   meaning
+=============================  ======  =============================================================
+("sensor", "wrench")           [N, 6]  F/T reading, sensor frame (tool load: at rest (0, 0, −m·g))
+("sensor", "wrench_comp")      [N, 6]  the same, gravity-compensated (F'_S, Eq. 4)
+("robot", "flange_disp")       [N, 6]  commanded flange pose minus its start pose (m, rad)
+("robot", "depth_est")         [N, 1]  insertion depth known to the robot from the flange height (m)
+("privileged", "peg_pose")     [N, 6]  ground-truth peg-bottom pose rel. to the hole mouth (m, rad)
+("privileged", "depth")        [N, 1]  ground-truth insertion depth (m)
+("privileged", "fit_amount")   [N, 1]  f = d_hole − d_peg of the slot (m)
+("privileged", "vision_gt")    [N, 4]  V_P from ground truth at the camera scale (px, px, °, °)
+"task_id"                      [N]     int64, index of the slot's task
+"step_count"                   [N, 1]  int64, control steps in this episode
+"episode_seed"                 [N]     int64, seed that replays the episode
+("info", "success" | "failure" | "physics_fault")  [N, 1] bool
+("info", "failure_code")       [N, 1]  int64: 0 none, 1 force_limit, 2 vision_limit, 3 timeout,
+                                        4 physics_fault
+=============================  ======  =============================================================
+
+Reward (Eq. 15): k_i·progress(mm) − k_F‖F_P‖ − k_M‖M_P‖ − k_stp + (k_s on success | k_f on
+failure), with F_z left out of ‖F_P‖ for interference fits (f < 0). F_P, M_P come from the measured
+compensated wrench moved to O_P (Eq. 5). Success: true depth ≥ H. Failure: |F'_S| over the force
+limits or |V_P| over the vision limits (ground truth, at the camera scale). Truncation: T_max steps.
+
+Example:
+    >>> from fitrl.envs.tasks import FitRange, decompose_fit_range
+    >>> env = PegInHoleEnv(decompose_fit_range(FitRange()), num_envs=4, seed=0)
+    >>> td = env.rollout(3)
+    >>> td.batch_size
+    torch.Size([4, 3])
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from fitrl.envs.batch_sim import BatchSim
+from fitrl.envs.config import SimConfig
+from fitrl.envs.kinematics import rot_xyz
+from fitrl.envs.tasks import Task, sample_misalignment
+from fitrl.envs.variation import EpisodeVariation, VariationConfig, sample_variation
+from fitrl.envs.wrench import gravity_compensate, insertion_point_lever, wrench_at_insertion_point
+
+FAILURE_CODES = {0: "none", 1: "force_limit", 2: "vision_limit", 3: "timeout", 4: "physics_fault"}
+
+
+class PegInHoleEnv(EnvBase):
+    """N precision peg-in-hole cells, each with its own task (fit amount, geometry variant).
+
+    Args:
+        tasks: the task set; ``task_id`` indexes it.
+        num_envs: number of simulations N.
+        config: physics and episode constants (:class:`SimConfig`).
+        slot_tasks: initial task per slot (default: round-robin over ``tasks``).
+        fit_sampler: optional ``rng -> fit (m)``: draws a fresh fit amount at every reset (domain
+            randomisation); the slot keeps its task's geometry and task id.
+        variation: per-episode physical variation (:mod:`fitrl.envs.variation`), default none.
+        nthread: simulation threads (default min(2, cpus)).
+        seed: seeds misalignment and variation sampling.
+
+    A reset input may carry, for the reset rows: ``"task_id"`` [N] (re-assigns the slot's task),
+    ``"episode_seed"`` [N] (replays an episode), ``"initial_error"`` [N, 6] (flange start error
+    (m, rad) instead of the sampled misalignment; the seed still draws the variation).
+    """
+
+    def __init__(
+        self,
+        tasks: Sequence[Task],
+        num_envs: int = 1,
+        config: SimConfig | None = None,
+        slot_tasks: Sequence[int] | None = None,
+        fit_sampler: Callable[[np.random.Generator], float] | None = None,
+        variation: VariationConfig | None = None,
+        nthread: int | None = None,
+        seed: int | None = None,
+        device: str = "cpu",
+    ) -> None:
+        if len(tasks) < 1:
+            raise ValueError("need at least one task")
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
+        self.tasks = list(tasks)
+        self.config = config or SimConfig()
+        self.num_envs = num_envs
+        self.fit_sampler = fit_sampler
+        self.variation = variation or VariationConfig.none()
+        self.sim = BatchSim(self.config, num_envs, nthread=nthread)
+        slot_tasks = list(slot_tasks) if slot_tasks is not None else [i % len(self.tasks) for i in range(num_envs)]
+        if len(slot_tasks) != num_envs:
+            raise ValueError(f"slot_tasks needs {num_envs} entries, got {len(slot_tasks)}")
+        self.slot_task = np.zeros(num_envs, dtype=np.int64)
+        for i, t in enumerate(slot_tasks):
+            self._assign(i, int(t))
+        ep = self.config.episode
+        self._step_limit = np.array([ep.max_step_translation] * 3 + [np.deg2rad(ep.max_step_rotation_deg)] * 3)
+        self._force_limit = np.asarray(ep.force_limit)
+        self._vision_limit = np.asarray(ep.vision_limit)
+        n = num_envs
+        self.cmd = np.zeros((n, 6))
+        self.start = np.zeros((n, 6))
+        self.steps = np.zeros(n, dtype=np.int64)
+        self.prev_depth = np.zeros(n)
+        self.episode_seed = np.zeros(n, dtype=np.int64)
+        self.episode_variation: list[EpisodeVariation] = [EpisodeVariation.nominal() for _ in range(n)]
+        self._pending = np.zeros((n, 6))  # commands delayed by control latency
+        self._rng = np.random.default_rng(seed)
+        self._make_specs()
+
+    # -- tasks --------------------------------------------------------------------------------
+    def _assign(self, i: int, task_id: int) -> None:
+        if not 0 <= task_id < len(self.tasks):
+            raise ValueError(f"task_id {task_id} outside [0, {len(self.tasks) - 1}] (tasks: {[t.name for t in self.tasks]})")
+        task = self.tasks[task_id]
+        self.slot_task[i] = task_id
+        self.sim.set_geometry(i, task.geometry_key)
+        self.sim.set_fit(i, task.fit)
+
+    def _make_specs(self) -> None:
+        n = (self.num_envs,)
+        f32 = torch.float32
+
+        def u(*shape, dtype=f32):
+            return Unbounded(shape=n + shape, dtype=dtype)
+
+        def flag():
+            return Categorical(2, shape=n + (1,), dtype=torch.bool)
+
+        self.observation_spec = Composite(
+            sensor=Composite(wrench=u(6), wrench_comp=u(6), shape=n),
+            robot=Composite(flange_disp=u(6), depth_est=u(1), shape=n),
+            privileged=Composite(peg_pose=u(6), depth=u(1), fit_amount=u(1), vision_gt=u(4), shape=n),
+            task_id=Categorical(len(self.tasks), shape=n, dtype=torch.int64),
+            step_count=Bounded(0, self.config.episode.max_steps, shape=n + (1,), dtype=torch.int64),
+            episode_seed=u(dtype=torch.int64),
+            info=Composite(
+                success=flag(), failure=flag(), physics_fault=flag(),
+                failure_code=Bounded(0, 4, shape=n + (1,), dtype=torch.int64), shape=n,
+            ),
+            shape=n,
+        )
+        lim = torch.as_tensor(self._step_limit, dtype=f32).expand(*n, 6)
+        self.action_spec = Bounded(low=-lim, high=lim, shape=n + (6,), dtype=f32)
+        self.reward_spec = Unbounded(shape=n + (1,), dtype=f32)
+        self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=n)
+
+    # -- TorchRL API --------------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        self._rng = np.random.default_rng(seed)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        n = self.num_envs
+        if tensordict is not None and "_reset" in tensordict.keys():
+            ids = np.nonzero(tensordict["_reset"].reshape(n).cpu().numpy())[0]
+        else:
+            ids = np.arange(n)
+        if tensordict is not None and "task_id" in tensordict.keys(include_nested=True):
+            new_tasks = tensordict["task_id"].reshape(n).cpu().numpy()
+            for i in ids:
+                if int(new_tasks[i]) != self.slot_task[i]:
+                    self._assign(int(i), int(new_tasks[i]))
+        forced = None
+        if tensordict is not None and "episode_seed" in tensordict.keys():
+            forced = tensordict["episode_seed"].reshape(n).cpu().numpy()
+        given = None
+        if tensordict is not None and "initial_error" in tensordict.keys():
+            given = tensordict["initial_error"].reshape(n, 6).cpu().numpy().astype(np.float64)
+        targets = np.zeros((len(ids), 6))
+        for row, i in enumerate(ids):
+            seed = int(forced[i]) if forced is not None else int(self._rng.integers(0, 2**62))
+            self.episode_seed[i] = seed
+            erng = np.random.default_rng(seed)
+            task = self.tasks[self.slot_task[i]]
+            fit = float(self.fit_sampler(erng)) if self.fit_sampler is not None else task.fit
+            start = sample_misalignment(task, erng)
+            if given is not None:
+                start = given[i].copy()
+            start[2] += self.config.episode.start_gap
+            var = sample_variation(self.variation, erng, self.sim.slot_cell[i].polygon.num_sides)
+            self.episode_variation[i] = var
+            self.sim.set_fit(int(i), fit, var.form_error)
+            self.sim.set_physical(int(i), friction=var.friction, stiffness_scale=var.cup_stiffness_scale)
+            targets[row] = start
+            self.start[i] = start
+            self.cmd[i] = start
+            self._pending[i] = start
+        self.steps[ids] = 0
+        if len(ids):
+            grasp = np.stack([self.episode_variation[i].robot_error(0) for i in ids])
+            self.sim.reset(ids, targets + grasp)
+        pose = self.sim.peg_pose()
+        self.prev_depth[ids] = -pose[ids, 2]
+        zeros = np.zeros(n, dtype=bool)
+        raw = self._measured_wrench()
+        return self._observe(zeros, zeros, zeros, np.zeros(n, dtype=np.int64), zeros, raw, self._compensated(raw), pose)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = tensordict.get("action")
+        if action.shape != (self.num_envs, 6):
+            raise ValueError(f"action must have shape [{self.num_envs}, 6] (flange pose increment), got {tuple(action.shape)}")
+        a = action.detach().cpu().numpy().astype(np.float64)
+        if not np.all(np.isfinite(a)):
+            bad = np.argwhere(~np.isfinite(a))[0]
+            raise ValueError(f"action has a non-finite value {a[tuple(bad)]} at env {bad[0]}, component {bad[1]}")
+        a = np.clip(a, -self._step_limit, self._step_limit)
+        self.cmd += a
+        ctrl = self._robot_command()
+        err = self.sim.step(ctrl)
+        self.steps += 1
+        ep = self.config.episode
+        pose = self.sim.peg_pose()
+        depth = -pose[:, 2]
+        qv = self.sim.qvel
+        fault = err | ~np.all(np.isfinite(self.sim.qpos), axis=1) | ~np.all(np.isfinite(qv), axis=1)
+        fault |= np.linalg.norm(np.nan_to_num(qv[:, :3], nan=1e9), axis=1) > ep.fault_speed
+        fault |= np.nan_to_num(np.abs(pose[:, 0:2]).max(axis=1), nan=1e9) > 3e-3
+        fault |= np.nan_to_num(pose[:, 2], nan=1e9) > 5e-3
+        if fault.any():
+            warnings.warn(f"physics fault in env(s) {np.nonzero(fault)[0].tolist()}: episode ended with physics_fault", RuntimeWarning)
+        success = (depth >= ep.success_depth) & ~fault
+        raw = self._measured_wrench()
+        wrench_c = self._compensated(raw)
+        vis = self._vision_gt(pose)
+        over_f = np.any(np.abs(wrench_c) > self._force_limit, axis=1)
+        over_v = np.any(np.abs(vis) > self._vision_limit, axis=1)
+        failure = ~success & ~fault & (over_f | over_v)
+        truncated = ~success & ~failure & ~fault & (self.steps >= ep.max_steps)
+        code = np.where(fault, 4, np.where(failure & over_f, 1, np.where(failure, 2, np.where(truncated, 3, 0))))
+        reward = self._reward(depth, wrench_c, success, failure)
+        reward[fault] = 0.0
+        self.prev_depth = np.where(fault, self.prev_depth, depth)
+        out = self._observe(success, failure, fault, code, truncated, raw, wrench_c, pose, vis)
+        out.set("reward", torch.as_tensor(reward, dtype=torch.float32).unsqueeze(-1))
+        return out
+
+    # -- pieces -------------------------------------------------------------------------------
+    def _robot_command(self) -> np.ndarray:
+        """Cup-actuator targets: the flange command, delayed by the latency, plus robot
+        repeatability/tracking error and the grasp offset of the peg in the cup (unknown to the robot)."""
+        lat = np.array([v.latency_steps for v in self.episode_variation])
+        sent = np.where(lat[:, None] > 0, self._pending, self.cmd)
+        self._pending = self.cmd.copy()
+        err = np.stack([v.robot_error(self.steps[i]) for i, v in enumerate(self.episode_variation)])
+        return sent + err
+
+    def _measured_wrench(self) -> np.ndarray:
+        w = self.sim.sensor_wrench(self.cmd)
+        for i, v in enumerate(self.episode_variation):
+            w[i] = v.sensor_reading(w[i], int(self.steps[i]))
+        return w
+
+    def _compensated(self, wrench: np.ndarray) -> np.ndarray:
+        g = self.config.geometry
+        com_lever = self.config.cup.sensor_lever - 0.5 * g.peg_height
+        return gravity_compensate(wrench, self.sim.peg_weight() / 9.81, com_lever, rot_xyz(self.cmd[:, 3:6]))
+
+    def _vision_gt(self, pose: np.ndarray) -> np.ndarray:
+        s = self.config.camera.scale_px_per_mm * 1e3
+        return np.stack([-pose[:, 0] * s, -pose[:, 1] * s, -np.degrees(pose[:, 3]), -np.degrees(pose[:, 4])], axis=1)
+
+    def depth_estimate(self) -> np.ndarray:
+        """Depth the robot infers from its flange height (zero pose: peg bottom at the mouth)."""
+        return -self.cmd[:, 2]
+
+    def _reward(self, depth, wrench_c, success, failure) -> np.ndarray:
+        ep, g = self.config.episode, self.config.geometry
+        lever = insertion_point_lever(self.config.cup.sensor_lever, self.depth_estimate(), g.peg_height)
+        wp = wrench_at_insertion_point(wrench_c, lever)
+        interference = self.sim.slot_fit < 0
+        fz = np.where(interference, 0.0, wp[:, 2])
+        fnorm = np.sqrt(wp[:, 0] ** 2 + wp[:, 1] ** 2 + fz**2)
+        mnorm = np.linalg.norm(wp[:, 3:6], axis=1)
+        progress_mm = (np.clip(depth, 0, None) - np.clip(self.prev_depth, 0, None)) * 1e3
+        r = ep.k_insert_per_mm * progress_mm - ep.k_force * fnorm - ep.k_moment * mnorm - ep.step_penalty
+        return r + np.where(success, ep.success_reward, 0.0) + np.where(failure, ep.failure_reward, 0.0)
+
+    def _observe(self, success, failure, fault, code, truncated, wrench, wrench_c, pose, vis=None) -> TensorDict:
+        n = self.num_envs
+        vis = self._vision_gt(pose) if vis is None else vis
+        bad = fault | ~np.isfinite(pose).all(axis=1)
+
+        def t(x, dtype=torch.float32):
+            x = np.where(bad.reshape((-1,) + (1,) * (np.ndim(x) - 1)), 0, x) if np.ndim(x) else x
+            return torch.as_tensor(np.ascontiguousarray(x), dtype=dtype)
+
+        def b(x):
+            return torch.as_tensor(x, dtype=torch.bool).reshape(n, 1)
+
+        term = success | failure | fault
+        return TensorDict(
+            {
+                "sensor": {"wrench": t(wrench), "wrench_comp": t(wrench_c)},
+                "robot": {"flange_disp": t(self.cmd - self.start), "depth_est": t(self.depth_estimate()[:, None])},
+                "privileged": {
+                    "peg_pose": t(pose),
+                    "depth": t(-pose[:, 2:3]),
+                    "fit_amount": t(self.sim.slot_fit[:, None]),
+                    "vision_gt": t(vis),
+                },
+                "task_id": torch.as_tensor(self.slot_task.copy()),
+                "step_count": torch.as_tensor(self.steps.copy()).reshape(n, 1),
+                "episode_seed": torch.as_tensor(self.episode_seed.copy()),
+                "info": {"success": b(success), "failure": b(failure), "physics_fault": b(fault),
+                         "failure_code": torch.as_tensor(code, dtype=torch.int64).reshape(n, 1)},
+                "done": b(term | truncated),
+                "terminated": b(term),
+                "truncated": b(truncated),
+            },
+            batch_size=[n],
+        )

@@ -1,0 +1,121 @@
+"""Fit-amount tasks: batch distribution (Eq. 1), decomposition into subtasks (Eq. 2), misalignment.
+
+Sign convention (paper Table 1, METHOD.md §1): f = d_hole − d_peg; f > 0 clearance, f < 0 interference.
+
+Example:
+    >>> tasks = decompose_fit_range(FitRange(-0.04e-3, 0.04e-3), n=4)
+    >>> [t.name for t in tasks], [round(t.fit * 1e3, 3) for t in tasks]
+    (['T1', 'T2', 'T3', 'T4'], [-0.03, -0.01, 0.01, 0.03])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Sequence
+
+import numpy as np
+
+from fitrl.envs.config import check_fit_amount
+
+
+@dataclass(frozen=True)
+class FitRange:
+    """[d_p,min − d_h,max, d_p,max − d_h,min] of the batch, in METHOD.md's sign (metres)."""
+
+    low: float = -0.04e-3
+    high: float = 0.04e-3
+
+    def __post_init__(self) -> None:
+        check_fit_amount(self.low)
+        check_fit_amount(self.high)
+        if not self.low < self.high:
+            raise ValueError(f"fit range needs low < high, got [{self.low}, {self.high}] m")
+
+
+@dataclass(frozen=True)
+class Task:
+    """One deterministic peg–hole pair (a subtask T_j or an evaluation group).
+
+    ``geometry`` overrides fields of :class:`fitrl.envs.config.GeometryConfig` (e.g. ``chamfer=0``
+    for a hole without chamfer, ``deform="bulge"`` for a deformed peg).
+    """
+
+    name: str
+    fit: float
+    interval: tuple[float, float] | None = None
+    max_offset: float = 0.3e-3  # uniform ±, x and y (m)
+    max_tilt_deg: float = 0.5  # uniform ±, three angles
+    geometry: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        check_fit_amount(self.fit)
+        if not 0.0 <= self.max_offset <= 2e-3:
+            raise ValueError(f"max_offset {self.max_offset} m outside [0, 2e-3] m")
+        if not 0.0 <= self.max_tilt_deg <= 5.0:
+            raise ValueError(f"max_tilt_deg {self.max_tilt_deg} outside [0, 5] deg")
+
+    @property
+    def geometry_key(self) -> tuple:
+        return tuple(sorted(self.geometry.items()))
+
+
+def decompose_fit_range(
+    fit_range: FitRange,
+    n: int = 4,
+    representative: Sequence[float] | None = None,
+    max_offset: float = 0.3e-3,
+    largest_clearance_offset: float = 0.4e-3,
+    max_tilt_deg: float = 0.5,
+) -> list[Task]:
+    """Eq. 2: split the range into ``n`` sub-intervals of width κ = range/n.
+
+    Each subtask T_j is a fixed f (the interval midpoint unless ``representative`` gives one per
+    task); the task with the largest clearance gets the wider ±0.4 mm start offset (METHOD.md §1).
+    """
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"number of subtasks n must be an integer >= 1, got {n!r}")
+    kappa = (fit_range.high - fit_range.low) / n
+    if representative is not None and len(representative) != n:
+        raise ValueError(f"representative fits: need {n} values, got {len(representative)}")
+    tasks = []
+    for j in range(n):
+        lo, hi = fit_range.low + j * kappa, fit_range.low + (j + 1) * kappa
+        f = 0.5 * (lo + hi) if representative is None else float(representative[j])
+        if not lo - 1e-12 <= f <= hi + 1e-12:
+            raise ValueError(f"representative fit {f} m of T{j + 1} outside its interval [{lo}, {hi}] m")
+        off = largest_clearance_offset if (j == n - 1 and f > 0) else max_offset
+        tasks.append(Task(f"T{j + 1}", f, (lo, hi), off, max_tilt_deg))
+    return tasks
+
+
+def sample_batch_fits(fit_range: FitRange, size: int, sigma: float = 0.02e-3, mean: float = 0.0,
+                      rng: np.random.Generator | None = None) -> np.ndarray:
+    """Eq. 1: fit amounts of a manufactured batch, normal(mean, σ) truncated to the range (rejection)."""
+    if not sigma > 0:
+        raise ValueError(f"sigma must be > 0, got {sigma}")
+    rng = np.random.default_rng() if rng is None else rng
+    out = np.empty(0)
+    while out.size < size:
+        draw = rng.normal(mean, sigma, size=2 * size + 8)
+        out = np.concatenate([out, draw[(draw >= fit_range.low) & (draw <= fit_range.high)]])
+    return out[:size]
+
+
+def task_of_fit(tasks: Sequence[Task], fit: float) -> int:
+    """Index of the subtask whose interval holds ``fit`` (nearest interval outside the range)."""
+    centres = np.array([0.5 * sum(t.interval) if t.interval else t.fit for t in tasks])
+    for j, t in enumerate(tasks):
+        if t.interval and t.interval[0] <= fit <= t.interval[1]:
+            return j
+    return int(np.argmin(np.abs(centres - fit)))
+
+
+def sample_misalignment(task: Task, rng: np.random.Generator) -> np.ndarray:
+    """Initial flange error ``[6]``: uniform ±offset in x, y; 0 in z; uniform ±tilt in α, β, γ (rad)."""
+    off = rng.uniform(-task.max_offset, task.max_offset, size=2)
+    ang = np.deg2rad(rng.uniform(-task.max_tilt_deg, task.max_tilt_deg, size=3))
+    return np.array([off[0], off[1], 0.0, *ang])
+
+
+def with_fit(task: Task, fit: float, name: str | None = None) -> Task:
+    return replace(task, fit=float(fit), name=name or task.name)

@@ -1,0 +1,58 @@
+"""Physical claims of the contact model, measured (SIMULATOR.md numbers, re-measured here)."""
+
+import numpy as np
+import pytest
+
+from fitrl.physics_check import run_physics_check
+
+CLEARANCE = [0.005, 0.02, 0.04]
+INTERFERENCE = [-0.005, -0.01, -0.02, -0.03, -0.04]
+
+
+@pytest.fixture(scope="module")
+def aligned():
+    return run_physics_check(CLEARANCE + INTERFERENCE)
+
+
+def test_aligned_clearance_reaches_depth_without_side_force(aligned):
+    for c in aligned["cases"][: len(CLEARANCE)]:
+        assert c["outcome"] == "success", c
+        assert c["depth_mm"] >= 5.0
+        assert c["max_lateral_force_n"] < 0.05
+
+
+def test_interference_force_is_linear_monotone_and_in_range(aligned):
+    cases = aligned["cases"][len(CLEARANCE):]
+    forces = [c["axial_force_n"] for c in cases]
+    for c in cases:
+        assert c["outcome"] == "success", c
+        assert c["depth_mm"] >= 5.0
+        assert np.isfinite(c["axial_force_n"])
+        assert 0.5 <= c["axial_force_n"] <= 5.0
+        assert c["max_lateral_force_n"] < 0.05
+    assert all(b > a for a, b in zip(forces, forces[1:])), forces
+    assert aligned["fit"]["r2"] >= 0.98
+    # the paper's orders of magnitude: ≈1 N for T2 (f = −0.01), ≈3 N for T1 (f = −0.03)
+    assert 0.8 <= forces[1] <= 1.5 and 2.0 <= forces[3] <= 3.5
+    assert 50 <= aligned["fit"]["slope_n_per_mm"] <= 100
+
+
+def test_small_offset_enters_via_chamfer():
+    res = run_physics_check([0.02, -0.02], offset_mm=0.05)
+    for c in res["cases"]:
+        assert c["outcome"] == "success", c
+        assert 0.05 < c["max_lateral_force_n"] < 0.5  # the chamfer pushes the peg sideways
+
+
+def test_large_offset_straight_descent_trips_the_axial_force_limit():
+    res = run_physics_check([0.04, 0.02, -0.02], offset_mm=0.3)
+    for c in res["cases"]:
+        assert c["outcome"] == "force_limit", c
+        assert c["depth_mm"] < 0.2  # stopped on the stiff top face (no sinking into the rim)
+
+
+def test_tilted_start_still_behaves():
+    res = run_physics_check([0.02, -0.02], tilt_deg=0.3)
+    for c in res["cases"]:
+        assert c["outcome"] in ("success", "force_limit"), c
+        assert c["max_moment_nm"] < 0.5

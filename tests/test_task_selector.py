@@ -1,0 +1,68 @@
+"""Task selector, Eq. 18 and the balanced / uniform alternatives."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from fitrl.collectors.task_selector import TaskSelector
+
+
+def test_proportional_matches_counts() -> None:
+    counts = [100, 300, 600, 0]
+    sel = TaskSelector(4, mode="proportional", seed=0)
+    draws = torch.tensor([sel.select(counts) for _ in range(4000)])
+    freq = torch.bincount(draws, minlength=4).double() / 4000
+    p = torch.tensor([0.1, 0.3, 0.6, 0.0], dtype=torch.float64)
+    # 4 sigma binomial bands
+    sigma = (p * (1 - p) / 4000).sqrt()
+    assert ((freq - p).abs() <= 4 * sigma + 1e-12).all(), freq
+    assert sel.selection_counts == torch.bincount(draws, minlength=4).tolist()
+    # all-empty buffers: uniform
+    assert torch.allclose(sel.probabilities([0, 0, 0, 0]), torch.full((4,), 0.25, dtype=torch.float64))
+
+
+def test_balanced_picks_argmin_with_random_ties() -> None:
+    sel = TaskSelector(4, mode="balanced", seed=1)
+    assert all(sel.select([5, 2, 9, 3]) == 1 for _ in range(50))
+    tie = {sel.select([4, 1, 1, 7]) for _ in range(200)}
+    assert tie == {1, 2}
+    # simulated collection stays balanced: after k*n episodes of equal length, all counts equal
+    counts = [0, 0, 0, 0]
+    for _ in range(40):
+        counts[sel.select(counts)] += 150
+    assert counts == [1500] * 4
+
+
+def test_uniform_and_determinism() -> None:
+    a = TaskSelector(3, mode="uniform", seed=7)
+    b = TaskSelector(3, mode="uniform", seed=7)
+    sa = [a.select([0, 10, 1000]) for _ in range(300)]
+    assert sa == [b.select([0, 10, 1000]) for _ in range(300)]
+    assert set(sa) == {0, 1, 2}
+
+
+def test_state_round_trip() -> None:
+    sel = TaskSelector(4, mode="proportional", seed=3)
+    for _ in range(10):
+        sel.select([1, 2, 3, 4])
+    state = sel.state_dict()
+    ahead = [sel.select([1, 2, 3, 4]) for _ in range(20)]
+    other = TaskSelector(4, mode="proportional", seed=999)
+    other.load_state_dict(state)
+    assert other.selection_counts == state["selection_counts"]
+    assert [other.select([1, 2, 3, 4]) for _ in range(20)] == ahead
+    with pytest.raises(ValueError, match="balanced"):
+        TaskSelector(4, mode="balanced").load_state_dict(state)
+
+
+def test_errors() -> None:
+    with pytest.raises(ValueError, match="unknown task selector mode 'greedy'"):
+        TaskSelector(4, mode="greedy")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="num_tasks"):
+        TaskSelector(0)
+    sel = TaskSelector(4, seed=0)
+    with pytest.raises(ValueError, match="expected 4 buffer counts"):
+        sel.select([1, 2, 3])
+    with pytest.raises(ValueError, match=">= 0"):
+        sel.select([1, -2, 3, 4])
