@@ -34,6 +34,10 @@ def build_parser() -> argparse.ArgumentParser:
     ph.add_argument("--tilt-deg", type=float, default=0.0, help="initial tilt about y in degrees")
     ph.add_argument("--json", action="store_true")
     ph.set_defaults(func=_cmd_physics)
+
+    from fitrl import evaluate_cmd
+
+    evaluate_cmd.add_parser(sub)
     return p
 
 

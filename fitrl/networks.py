@@ -41,9 +41,11 @@ __all__ = [
 EXTRACTORS = ("lstm", "mlp")
 
 #: Named network sizes. ``batch_per_task`` is the mini-batch drawn from each task's buffer per update
-#: (paper: 256). ``default`` is the fastest setting that keeps the paper's 2-layer LSTM and meets the
-#: ≤ 40 ms per MTSAC+PCGrad update budget on 2 CPU cores (see benchmarks/bench_learner.py);
-#: ``paper`` is the paper's size; ``tiny`` is for CI tests.
+#: (paper: 256). Measured with benchmarks/bench_learner.py (4 tasks, obs (5, 40), action 10, 2 CPU
+#: cores, MTSACLoss + PCGrad + Adam + SoftUpdate, ms per update):
+#: ``default`` (2-layer LSTM-32, heads 128x128, 4x64) ≈ 35 ms, within the ≤ 40 ms budget while keeping
+#: the paper's 2-layer LSTM; ``paper`` (LSTM-128, heads 256x256, 4x256) ≈ 250 ms; ``tiny`` is for CI.
+#: Other settings under 40 ms: flattened-stack MLP 256x256 at 4x256 ≈ 35 ms, 1-layer LSTM-32 ≈ 26 ms.
 NETWORK_PRESETS: dict[str, dict[str, Any]] = {
     "default": {
         "extractor": "lstm",

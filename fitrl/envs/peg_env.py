@@ -12,6 +12,7 @@ key                            shape   meaning
 ("sensor", "wrench")           [N, 6]  F/T reading, sensor frame (tool load: at rest (0, 0, −m·g))
 ("sensor", "wrench_comp")      [N, 6]  the same, gravity-compensated (F'_S, Eq. 4)
 ("robot", "flange_disp")       [N, 6]  commanded flange pose minus its start pose (m, rad)
+("robot", "flange_pose")       [N, 6]  commanded flange pose rel. to the aligned pose at the mouth
 ("robot", "depth_est")         [N, 1]  insertion depth known to the robot from the flange height (m)
 ("privileged", "peg_pose")     [N, 6]  ground-truth peg-bottom pose rel. to the hole mouth (m, rad)
 ("privileged", "depth")        [N, 1]  ground-truth insertion depth (m)
@@ -141,7 +142,7 @@ class PegInHoleEnv(EnvBase):
 
         self.observation_spec = Composite(
             sensor=Composite(wrench=u(6), wrench_comp=u(6), shape=n),
-            robot=Composite(flange_disp=u(6), depth_est=u(1), shape=n),
+            robot=Composite(flange_disp=u(6), flange_pose=u(6), depth_est=u(1), shape=n),
             privileged=Composite(peg_pose=u(6), depth=u(1), fit_amount=u(1), vision_gt=u(4), shape=n),
             task_id=Categorical(len(self.tasks), shape=n, dtype=torch.int64),
             step_count=Bounded(0, self.config.episode.max_steps, shape=n + (1,), dtype=torch.int64),
@@ -303,7 +304,7 @@ class PegInHoleEnv(EnvBase):
         return TensorDict(
             {
                 "sensor": {"wrench": t(wrench), "wrench_comp": t(wrench_c)},
-                "robot": {"flange_disp": t(self.cmd - self.start), "depth_est": t(self.depth_estimate()[:, None])},
+                "robot": {"flange_disp": t(self.cmd - self.start), "flange_pose": t(self.cmd), "depth_est": t(self.depth_estimate()[:, None])},
                 "privileged": {
                     "peg_pose": t(pose),
                     "depth": t(-pose[:, 2:3]),

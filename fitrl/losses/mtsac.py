@@ -75,7 +75,11 @@ class MTSACLoss(SACLoss):
     ``-log π``), and ``task_terms`` (lazy stack of ``num_tasks`` TensorDicts holding the unstacked
     per-task scalar losses, for :func:`~fitrl.losses.pcgrad_backward`).
 
-    Priority weights of a prioritized buffer are not applied (per-task means are unweighted); the
+    Run every backward pass (actor, critics, α) before any ``optimizer.step()``: the actor loss reads
+    the critics' (detached) parameters, which an in-place critic step would invalidate.
+
+    There is no ``reduction`` argument (losses are per-task means). Priority weights of a prioritized
+    buffer are not applied (per-task means are unweighted); the
     per-sample ``td_error`` is still written to the input under ``tensor_keys.priority``.
 
     Example:
@@ -249,11 +253,12 @@ class MTSACLoss(SACLoss):
     def _groups(self, td: TensorDictBase, task: Tensor):
         """Group the flat batch by task: (td_sorted, task_sorted, [(j, td_j, task_j)], perm, counts)."""
         n = self.num_tasks
+        if task.numel() == 0:
+            raise ValueError("empty batch: expected at least one sample")
+        lo, hi = task.aminmax()
+        if lo < 0 or hi >= n:
+            raise ValueError(f"task ids must lie in [0, {n}); got min {int(lo)}, max {int(hi)}")
         counts = torch.bincount(task, minlength=n)
-        if counts.numel() != n or bool((task < 0).any()):
-            raise ValueError(
-                f"task ids must lie in [0, {n}); got min {int(task.min())}, max {int(task.max())}"
-            )
         if not self.split_tasks:
             td = td.clone(False)
             return td, task, [(None, td, task)], None, counts
@@ -340,7 +345,7 @@ class MTSACLoss(SACLoss):
 
         la_parts, lq_parts, lal_parts, ent_parts, td_err = [], [], [], [], []
         for i, (j, _, t) in enumerate(groups):
-            a_pi, lp = cur[i]
+            lp = cur[i][1]
             y = targets[i]
             lq = sum(distance_loss(q, y, loss_function=self.loss_function) for q in q_data[i])
             la = alpha[t] * lp - q_pi[i]

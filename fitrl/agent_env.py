@@ -1,0 +1,100 @@
+"""The agent-facing env: ``TransformedEnv(PegInHoleEnv, Compose(force, vision, controller, state...))``.
+
+Every piece is a TorchRL transform a user can swap: the controller (FVFC / MDRL / constant), the
+vision model (analytic with noise, rendered, or ground truth), the state and its stacking.
+
+Example:
+    >>> from fitrl.envs import FitRange, decompose_fit_range
+    >>> env = make_agent_env(decompose_fit_range(FitRange()), num_envs=4, seed=0)
+    >>> env.reset()["observation"].shape  # [N, m, D + n]
+    torch.Size([4, 5, 32])
+    >>> env.action_spec.shape
+    torch.Size([4, 10])
+"""
+
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import Compose, RewardSum, Transform, TransformedEnv
+
+from fitrl.envs.config import SimConfig
+from fitrl.envs.peg_env import PegInHoleEnv
+from fitrl.envs.tasks import Task
+from fitrl.envs.variation import VariationConfig
+from fitrl.transforms.controller import FVFCController
+from fitrl.transforms.force import InsertionPointForce
+from fitrl.transforms.state import StateSpec, state_transforms
+
+
+class GroundTruthVision(Transform):
+    """V_P straight from the simulator's ground truth, always valid (an ideal camera)."""
+
+    def __init__(self) -> None:
+        super().__init__(in_keys=[("privileged", "vision_gt")], out_keys=[("vision", "features"), ("vision", "valid")])
+
+    def _call(self, td: TensorDictBase) -> TensorDictBase:
+        v = td.get(("privileged", "vision_gt"))
+        td.set(("vision", "features"), v.clone())
+        td.set(("vision", "valid"), torch.ones(*v.shape[:-1], 1, dtype=torch.bool))
+        return td
+
+    def _reset(self, tensordict, tensordict_reset):
+        return self._call(tensordict_reset)
+
+    def transform_observation_spec(self, spec: Composite) -> Composite:
+        n = spec.shape
+        spec[("vision", "features")] = Unbounded(shape=(*n, 4), dtype=torch.float32)
+        spec[("vision", "valid")] = Categorical(2, shape=(*n, 1), dtype=torch.bool)
+        return spec
+
+
+def make_vision(kind: str, base: PegInHoleEnv, variation: VariationConfig) -> Transform:
+    """``analytic`` (noise, dropout, bias, occlusion from the variation), ``rendered``, ``ground_truth``."""
+    if kind == "ground_truth":
+        return GroundTruthVision()
+    if kind in ("analytic", "rendered"):
+        from fitrl.transforms.vision import VisionFeatures
+
+        return VisionFeatures.from_variation(variation, base.config.camera, mode=kind)
+    raise ValueError(f"unknown vision kind {kind!r}; allowed: analytic, rendered, ground_truth")
+
+
+def make_agent_env(
+    tasks: Sequence[Task],
+    num_envs: int = 1,
+    *,
+    controller: FVFCController | None = None,
+    vision: str = "analytic",
+    variation: VariationConfig | None = None,
+    frames: int = 5,
+    task_encoding: bool = True,
+    config: SimConfig | None = None,
+    slot_tasks: Sequence[int] | None = None,
+    fit_sampler: Callable[[np.random.Generator], float] | None = None,
+    force_window: int = 3,
+    seed: int | None = None,
+    extra_transforms: Sequence[Transform] = (),
+) -> TransformedEnv:
+    """Build the full agent env (see module doc). ``task_encoding=False`` for STRL/DR/students."""
+    variation = variation or VariationConfig.none()
+    base = PegInHoleEnv(tasks, num_envs=num_envs, config=config, slot_tasks=slot_tasks, fit_sampler=fit_sampler,
+                        variation=variation, seed=seed)
+    cam = base.config.camera
+    controller = controller or FVFCController(m_per_px=1e-3 / cam.scale_px_per_mm,
+                                              peg_height=base.config.geometry.peg_height)
+    ts: list[Transform] = [
+        InsertionPointForce.from_env(base, window=force_window),
+        make_vision(vision, base, variation),
+        controller,
+        *state_transforms(StateSpec(force_limit=base.config.episode.force_limit,
+                                    vision_limit=base.config.episode.vision_limit), frames,
+                          len(tasks) if task_encoding else None),
+        RewardSum(),
+        *extra_transforms,
+    ]
+    return TransformedEnv(base, Compose(*ts))

@@ -1,0 +1,100 @@
+"""``fitrl evaluate``: methods × task sets → the paper's per-cell metrics (table or JSON).
+
+JSON contract: ``{"rows": [{"method", "task", "trials", "success_rate", "mean_reward",
+"max_force_n": [x, y, z], "max_moment_nm": [x, y, z], "mean_steps", ...}, ...]}`` (rows of batch
+groups also carry ``"group"``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Sequence
+
+from fitrl.agent_env import make_agent_env
+from fitrl.envs.tasks import FitRange, Task, decompose_fit_range
+from fitrl.envs.variation import VariationConfig
+from fitrl.evaluation import CellResult, evaluate_tasks, zero_policy
+from fitrl.methods import METHODS, method_spec
+from fitrl.physics_check import json_safe
+from fitrl.transforms.controller import FVFCController
+
+
+def select_tasks(names: Sequence[str], all_tasks: Sequence[Task]) -> list[Task]:
+    by_name = {t.name: t for t in all_tasks}
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        raise ValueError(f"unknown task(s) {unknown}; allowed: {', '.join(by_name)}")
+    return [by_name[n] for n in names]
+
+
+def evaluate_method(method: str, tasks: Sequence[Task], all_tasks: Sequence[Task], trials: int, seed: int,
+                    variation: VariationConfig, vision: str = "analytic", policy_loader=None,
+                    k_hat=None, keep_traces: bool = False, max_envs: int = 200):
+    """Evaluate one method; ``policy_loader(spec, task_index) -> policy`` for learned methods."""
+    spec = method_spec(method, k_hat=k_hat)
+    index = {t.name: j for j, t in enumerate(all_tasks)}
+
+    def make_env(ts, n):
+        ctrl = FVFCController(mode=spec.controller_mode, k_hat=spec.k_hat)
+        return make_agent_env(ts, n, controller=ctrl, vision=vision, variation=variation,
+                              task_encoding=spec.task_encoding, seed=seed)
+
+    def policy_for(env):
+        if not spec.learned:
+            return zero_policy(env.action_spec.shape[-1])
+        if policy_loader is None:
+            raise ValueError(f"method {method!r} is learned: give a run folder (--run RUN_DIR)")
+        return policy_loader(spec, env)
+
+    # the task set is evaluated as listed; task ids index it (so the one-hot of a learned
+    # multi-task policy must be built from the same list: the training task set)
+    return evaluate_tasks(make_env, policy_for, method, list(tasks), trials, seed, max_envs=max_envs,
+                          keep_traces=keep_traces)
+
+
+def format_rows(rows: Sequence[dict]) -> str:
+    head = (f"{'method':<13}{'task':<6}{'n':>4}{'success':>9}{'reward':>9}{'|Fx|':>7}{'|Fy|':>7}{'|Fz|':>7}"
+            f"{'|Mx|':>8}{'|My|':>8}{'|Mz|':>8}{'steps':>7}")
+    out = [head, "-" * len(head)]
+    f = lambda v, w, p: f"{'-':>{w}}" if v is None else f"{v:>{w}.{p}f}"  # noqa: E731
+    for r in rows:
+        fx, mx = r["max_force_n"], r["max_moment_nm"]
+        out.append(f"{r['method']:<13}{r.get('group') or r['task']:<6}{r['trials']:>4}{r['success_rate']:>9.2f}"
+                   f"{r['mean_reward']:>9.2f}{f(fx[0], 7, 3)}{f(fx[1], 7, 3)}{f(fx[2], 7, 3)}{f(mx[0], 8, 4)}"
+                   f"{f(mx[1], 8, 4)}{f(mx[2], 8, 4)}{f(r['mean_steps'], 7, 1)}")
+    return "\n".join(out)
+
+
+def _run(args: argparse.Namespace) -> int:
+    methods = [m.strip() for m in args.method.split(",") if m.strip()]
+    for m in methods:
+        if m not in METHODS:
+            raise ValueError(f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
+    if args.trials <= 0:
+        raise ValueError(f"--trials must be > 0, got {args.trials}")
+    all_tasks = decompose_fit_range(FitRange())
+    tasks = select_tasks([t.strip() for t in args.tasks.split(",")], all_tasks)
+    variation = VariationConfig.from_name(args.variation)
+    rows: list[dict] = []
+    for m in methods:
+        cells, _ = evaluate_method(m, tasks, all_tasks, args.trials, args.seed, variation, vision=args.vision)
+        rows += [c.row() for c in cells]
+    out = json_safe({"rows": rows})
+    print(json.dumps(out, indent=2) if args.json else format_rows(out["rows"]))
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("evaluate", help="evaluate methods on subtasks (success, reward, max forces, steps)")
+    p.add_argument("--method", default="fvfc-cp,fbcc", help=f"comma-separated, of: {', '.join(METHODS)}")
+    p.add_argument("--tasks", default="T1,T2,T3,T4")
+    p.add_argument("--trials", type=int, default=50)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--variation", default="realistic", help="none | realistic | one factor name")
+    p.add_argument("--vision", default="analytic", choices=["analytic", "rendered", "ground_truth"])
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_run)
+
+
+__all__ = ["add_parser", "evaluate_method", "format_rows", "select_tasks", "CellResult"]

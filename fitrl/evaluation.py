@@ -1,0 +1,169 @@
+"""Evaluation harness (paper §4.3–4.4): any method on any task set, trials in parallel envs.
+
+Every method sees the same seeded episodes: trial k of task j always gets the episode seed
+``episode_seed(seed, j, k)``, which fixes the initial misalignment and the per-episode variation.
+
+Per cell (method × task): success rate, mean reward, mean over successful trials of the max
+|F_x|, |F_y|, |F_z| (N) and |M_x|, |M_y|, |M_z| (Nm) of the gravity-compensated sensor wrench F'_S,
+mean control steps, and the interference force (mean F'_z at 1.5–4 mm depth).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.envs import ExplorationType, set_exploration_type
+
+from fitrl.envs.tasks import Task
+
+Policy = Callable[[TensorDictBase], TensorDictBase]
+
+
+def episode_seed(seed: int, task_index: int, trial: int) -> int:
+    h = hashlib.blake2b(f"{seed}/{task_index}/{trial}".encode(), digest_size=8).digest()
+    return int.from_bytes(h, "little") >> 2
+
+
+@dataclass
+class EpisodeRecord:
+    task: str
+    trial: int
+    success: bool
+    failure_code: int
+    reward: float
+    steps: int
+    max_force: list[float]
+    max_moment: list[float]
+    interference_force: float | None
+    episode_seed: int
+    trace: dict | None = None
+
+
+@dataclass
+class CellResult:
+    method: str
+    task: str
+    trials: int
+    success_rate: float
+    mean_reward: float
+    max_force_n: list[float | None]
+    max_moment_nm: list[float | None]
+    mean_steps: float | None
+    interference_force_n: float | None = None
+    group: str | None = None
+    fit_mm: float | None = None
+    extra: dict = field(default_factory=dict)
+
+    def row(self) -> dict:
+        d = asdict(self)
+        extra = d.pop("extra")
+        if d["group"] is None:
+            d.pop("group")
+        d.update(extra)
+        return d
+
+
+def zero_policy(action_dim: int) -> Policy:
+    """The policy of the constant-gain baselines (FVFC-CP, FBCC): a = 0 ↦ k̂."""
+
+    def policy(td: TensorDictBase) -> TensorDictBase:
+        td.set("action", torch.zeros(*td.batch_size, action_dim))
+        return td
+
+    return policy
+
+
+def run_episodes(env, policy: Policy, seeds: Sequence[int], task_ids: Sequence[int], tasks: Sequence[Task],
+                 trials: Sequence[int], keep_traces: bool = False) -> list[EpisodeRecord]:
+    """One episode per env slot (``len(seeds)`` = env batch size); steps until every slot is done."""
+    n = env.batch_size[0]
+    reset = TensorDict({"task_id": torch.as_tensor(list(task_ids)), "episode_seed": torch.as_tensor(list(seeds))},
+                       batch_size=[n])
+    td = env.reset(reset)
+    done = np.zeros(n, dtype=bool)
+    ret, steps = np.zeros(n), np.zeros(n, dtype=np.int64)
+    maxw = np.zeros((n, 6))
+    inter_sum, inter_cnt = np.zeros(n), np.zeros(n)
+    success, code = np.zeros(n, dtype=bool), np.zeros(n, dtype=np.int64)
+    traces = {"force": [], "depth": []} if keep_traces else None
+    max_steps = env.base_env.config.episode.max_steps
+    with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        for _ in range(max_steps):
+            td = policy(td)
+            td = env.step(td)
+            nxt = td["next"]
+            live = ~done
+            w = nxt["sensor", "wrench_comp"].numpy()
+            d = nxt["privileged", "depth"].squeeze(-1).numpy()
+            maxw[live] = np.maximum(maxw[live], np.abs(w[live]))
+            band = live & (d > 1.5e-3) & (d < 4e-3)
+            inter_sum[band] += w[band, 2]
+            inter_cnt[band] += 1
+            ret[live] += nxt["reward"].squeeze(-1).numpy()[live]
+            steps[live] += 1
+            if traces is not None:
+                traces["force"].append(np.where(live[:, None], w, np.nan))
+                traces["depth"].append(np.where(live, d, np.nan))
+            new = live & nxt["done"].squeeze(-1).numpy()
+            success[new] = nxt["info", "success"].squeeze(-1).numpy()[new]
+            code[new] = nxt["info", "failure_code"].squeeze(-1).numpy()[new]
+            done |= new
+            if done.all():
+                break
+            td = env.step_mdp(td) if hasattr(env, "step_mdp") else nxt
+    recs = []
+    for i in range(n):
+        tr = None
+        if traces is not None:
+            tr = {"force": np.stack(traces["force"])[:, i], "depth": np.stack(traces["depth"])[:, i]}
+        recs.append(EpisodeRecord(
+            task=tasks[task_ids[i]].name, trial=int(trials[i]), success=bool(success[i]), failure_code=int(code[i]),
+            reward=float(ret[i]), steps=int(steps[i]), max_force=maxw[i, :3].tolist(), max_moment=maxw[i, 3:].tolist(),
+            interference_force=float(inter_sum[i] / inter_cnt[i]) if inter_cnt[i] else None,
+            episode_seed=int(seeds[i]), trace=tr))
+    return recs
+
+
+def summarise(method: str, task: Task, recs: Sequence[EpisodeRecord], group: str | None = None) -> CellResult:
+    ok = [r for r in recs if r.success]
+
+    def mean_of(rows, k):
+        return [float(np.mean([r.__dict__[k][a] for r in rows])) for a in range(3)] if rows else [None] * 3
+
+    inter = [r.interference_force for r in recs if r.interference_force is not None]
+    codes = np.bincount([r.failure_code for r in recs if not r.success], minlength=5).tolist()
+    return CellResult(
+        method=method, task=task.name, trials=len(recs), success_rate=len(ok) / max(len(recs), 1),
+        mean_reward=float(np.mean([r.reward for r in recs])), max_force_n=mean_of(ok, "max_force"),
+        max_moment_nm=mean_of(ok, "max_moment"), mean_steps=float(np.mean([r.steps for r in ok])) if ok else None,
+        interference_force_n=float(np.mean(inter)) if (inter and task.fit < 0) else None, group=group,
+        fit_mm=task.fit * 1e3,
+        extra={"failures": {"force_limit": codes[1], "vision_limit": codes[2], "timeout": codes[3],
+                            "physics_fault": codes[4]}},
+    )
+
+
+def evaluate_tasks(make_env: Callable[[Sequence[Task], int], object], policy_for: Callable[[object], Policy],
+                   method: str, tasks: Sequence[Task], trials: int, seed: int, max_envs: int = 200,
+                   groups: Sequence[str] | None = None, keep_traces: bool = False
+                   ) -> tuple[list[CellResult], list[EpisodeRecord]]:
+    """Run ``trials`` episodes of every task (batched, ≤ ``max_envs`` at once) and summarise per task."""
+    if trials <= 0:
+        raise ValueError(f"trials must be > 0, got {trials}")
+    jobs = [(j, k) for j in range(len(tasks)) for k in range(trials)]
+    recs: list[EpisodeRecord] = []
+    for start in range(0, len(jobs), max_envs):
+        chunk = jobs[start:start + max_envs]
+        env = make_env(tasks, len(chunk))
+        recs += run_episodes(env, policy_for(env), [episode_seed(seed, j, k) for j, k in chunk],
+                             [j for j, _ in chunk], tasks, [k for _, k in chunk], keep_traces)
+    cells = []
+    for j, t in enumerate(tasks):
+        cells.append(summarise(method, t, [r for r in recs if r.task == t.name],
+                               group=groups[j] if groups else None))
+    return cells, recs

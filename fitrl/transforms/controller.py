@@ -1,0 +1,221 @@
+"""Force–vision fusion controller (FVFC) and its baselines as action transforms (METHOD.md §3–4).
+
+The policy acts in *gain space*; :class:`FVFCController` turns its action into the flange pose
+increment the base env takes. Reconstructed Eqs. 7–9 (METHOD.md), as a pose increment at O_P:
+
+    Δx = k_F,x·F_P,x + k_V,x·s·e_x      Δα = k_M,x·M_P,x + k_V,α·e_α
+    Δy = k_F,y·F_P,y + k_V,y·s·e_y      Δβ = k_M,y·M_P,y + k_V,β·e_β
+    Δz = Δz_ref + k_F,z·F_P,z            Δγ = k_M,z·M_P,z
+
+(s in m/px, angles in rad, Δz_ref = −5e-5 m), each clamped (1e-4 m, 0.2°), then moved from O_P to
+the flange origin O_R (the cup pivot): Δp_R = Δp_P + Δθ × r_PR. Eq. 14: k_t = k̂ + a_t, with the
+action a ∈ [−1, 1]^A mapped so that k_t can never leave Table 2's bounds:
+
+* ``action_map="bounds"`` — two slopes: a = 0 ↦ k̂, a = −1 ↦ lower bound, a = +1 ↦ upper bound;
+* ``action_map="residual"`` (default) — k̂ + a·r·(half range), clipped to the bounds
+  (LEARNING.md: the full box learns far too slowly; r = 0.2 by default).
+
+Modes: ``fvfc`` (10 gains), ``mdrl`` (6 force/moment gains, k_V = 0), ``constant`` (no action
+channel is used: FVFC-CP with k̂, or FBCC with k_V = 0 — a zero action gives exactly k̂).
+
+Example:
+    >>> import torch
+    >>> k = gains_from_action(torch.zeros(1, 10), DEFAULT_K_HAT, "residual")
+    >>> torch.allclose(k, DEFAULT_K_HAT.expand(1, 10))
+    True
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs import Transform
+
+GAIN_NAMES = ("k_Fx", "k_Fy", "k_Fz", "k_Mx", "k_My", "k_Mz", "k_Vx", "k_Vy", "k_Valpha", "k_Vbeta")
+
+#: Table 2 bounds on k_t (m/N, m/N, m/N, rad/Nm ×3, 1 ×4).
+GAIN_LOW = torch.tensor([-1e-5, -1e-5, 0.0, -3.5e-2, -3.5e-2, -3.5e-2, -1e-2, -1e-2, -1e-2, -1e-2])
+GAIN_HIGH = torch.tensor([6e-5, 6e-5, 3e-5, 3.5e-2, 3.5e-2, 3.5e-2, 6e-2, 6e-2, 3e-2, 3e-2])
+
+#: FVFC-CP gains k̂: the best common constant set of SIMULATOR.md's probe (re-measured by
+#: benchmarks/gain_search.py).
+DEFAULT_K_HAT = torch.tensor([1.4e-6, 1.4e-6, 6.0e-6, -0.017, -0.017, 0.031, 0.06, 0.06, 0.018, 0.018])
+
+#: FBCC: the same force/moment compliance, no vision terms.
+DEFAULT_FBCC = torch.cat([DEFAULT_K_HAT[:6], torch.zeros(4)])
+
+MODES = {"fvfc": 10, "mdrl": 6, "constant": 0}
+ACTION_MAPS = ("residual", "bounds")
+
+
+def check_gains(gains: torch.Tensor, name: str = "gains") -> torch.Tensor:
+    """Raise if any gain lies outside Table 2's bounds (names the gain, value and range)."""
+    g = torch.as_tensor(gains, dtype=torch.float32)
+    if g.shape[-1] != 10:
+        raise ValueError(f"{name} must have 10 entries {GAIN_NAMES}, got shape {tuple(g.shape)}")
+    bad = (g < GAIN_LOW - 1e-12) | (g > GAIN_HIGH + 1e-12) | ~torch.isfinite(g)
+    if bad.any():
+        i = int(bad.reshape(-1, 10).any(0).nonzero()[0])
+        v = g.reshape(-1, 10)[:, i][bad.reshape(-1, 10)[:, i]][0].item()
+        raise ValueError(f"{name}: {GAIN_NAMES[i]} = {v:g} outside Table 2 bounds "
+                         f"[{GAIN_LOW[i].item():g}, {GAIN_HIGH[i].item():g}]")
+    return g
+
+
+def gains_from_action(action: torch.Tensor, k_hat: torch.Tensor, action_map: str = "residual",
+                      residual_fraction: float = 0.2, mode: str = "fvfc") -> torch.Tensor:
+    """Eq. 14: k_t = k̂ + a_t, with a ∈ [−1, 1]^A mapped inside Table 2's bounds (see module doc)."""
+    lo, hi = GAIN_LOW.to(action.device), GAIN_HIGH.to(action.device)
+    k_hat = k_hat.to(action.device)
+    n = MODES[mode]
+    a = torch.zeros(*action.shape[:-1], 10, device=action.device, dtype=action.dtype)
+    if n:
+        a[..., :n] = action[..., :n].clamp(-1.0, 1.0)
+    if action_map == "bounds":
+        k = torch.where(a >= 0, k_hat + a * (hi - k_hat), k_hat + a * (k_hat - lo))
+    elif action_map == "residual":
+        k = k_hat + a * residual_fraction * 0.5 * (hi - lo)
+    else:
+        raise ValueError(f"unknown action_map {action_map!r}; allowed: {', '.join(ACTION_MAPS)}")
+    k = torch.minimum(torch.maximum(k, lo), hi)
+    if mode == "mdrl":
+        k[..., 6:] = 0.0
+    return k
+
+
+def fvfc_increment(gains: torch.Tensor, wrench_p: torch.Tensor, vision: torch.Tensor, m_per_px: float,
+                   dz_ref: float = -5e-5, max_translation: float = 1e-4,
+                   max_rotation_deg: float = 0.2) -> torch.Tensor:
+    """Eqs. 7–9 (reconstructed): the pose increment at O_P, clamped, ``[N, 6]``."""
+    k = gains
+    f, m = wrench_p[..., :3], wrench_p[..., 3:6]
+    e_px, e_ang = vision[..., :2], torch.deg2rad(vision[..., 2:4])
+    dxy = k[..., 0:2] * f[..., 0:2] + k[..., 6:8] * m_per_px * e_px
+    dz = dz_ref + k[..., 2] * f[..., 2]
+    dab = k[..., 3:5] * m[..., 0:2] + k[..., 8:10] * e_ang
+    dg = k[..., 5] * m[..., 2]
+    inc = torch.cat([dxy, dz.unsqueeze(-1), dab, dg.unsqueeze(-1)], dim=-1)
+    lim_t, lim_r = max_translation, math.radians(max_rotation_deg)
+    lim = torch.tensor([lim_t] * 3 + [lim_r] * 3, device=inc.device, dtype=inc.dtype)
+    return torch.maximum(torch.minimum(inc, lim), -lim)
+
+
+def increment_at_flange(inc_p: torch.Tensor, lever_pr: torch.Tensor) -> torch.Tensor:
+    """Move a pose increment from O_P to O_R, ``lever_pr`` [N] metres above O_P on the peg axis:
+    Δp_R = Δp_P + Δθ × (0, 0, l) = Δp_P + (l·Δβ, −l·Δα, 0) for small angles."""
+    out = inc_p.clone()
+    out[..., 0] = inc_p[..., 0] + lever_pr * inc_p[..., 4]
+    out[..., 1] = inc_p[..., 1] - lever_pr * inc_p[..., 3]
+    return out
+
+
+class FVFCController(Transform):
+    """Action transform: gain-space policy action → flange pose increment (Eqs. 7–9, 14).
+
+    Reads ``wrench_key`` (F_P, M_P at O_P, e.g. from :class:`~fitrl.transforms.InsertionPointForce`),
+    ``vision_key`` (V_P in px, px, °, °) and ("robot", "depth_est") from the step input; writes the
+    gains it applied under ``("controller", "gains")`` in each next observation (k_{t−1} of Eq. 12;
+    k̂ at reset).
+
+    Args:
+        mode: ``fvfc`` | ``mdrl`` | ``constant`` (see module doc).
+        k_hat: constant gains k̂ ``[10]`` (or ``[N, 10]``, one set per env, for gain searches).
+        action_map, residual_fraction: Eq. 14 mapping.
+        m_per_px: camera scale (metres per pixel; 1e-5 for 100 px/mm).
+        peg_height: for the O_P → O_R lever.
+    """
+
+    def __init__(self, mode: str = "fvfc", k_hat: torch.Tensor | Sequence[float] | None = None,
+                 action_map: str = "residual", residual_fraction: float = 0.2, m_per_px: float = 1e-5,
+                 dz_ref: float = -5e-5, max_translation: float = 1e-4, max_rotation_deg: float = 0.2,
+                 peg_height: float = 5e-3, wrench_key=("force", "wrench_p"), vision_key=("vision", "features"),
+                 gains_key=("controller", "gains")) -> None:
+        if mode not in MODES:
+            raise ValueError(f"unknown controller mode {mode!r}; allowed: {', '.join(MODES)}")
+        if action_map not in ACTION_MAPS:
+            raise ValueError(f"unknown action_map {action_map!r}; allowed: {', '.join(ACTION_MAPS)}")
+        if not 0 < residual_fraction <= 1:
+            raise ValueError(f"residual_fraction must be in (0, 1], got {residual_fraction}")
+        if not m_per_px > 0:
+            raise ValueError(f"m_per_px (camera scale) must be > 0, got {m_per_px}")
+        super().__init__(in_keys=[], out_keys=[gains_key], in_keys_inv=["action"], out_keys_inv=["action"])
+        k_hat = DEFAULT_K_HAT if k_hat is None else torch.as_tensor(k_hat, dtype=torch.float32)
+        self.register_buffer("k_hat", check_gains(k_hat, "k_hat"))
+        self.mode, self.action_map, self.residual_fraction = mode, action_map, residual_fraction
+        self.m_per_px, self.dz_ref = m_per_px, dz_ref
+        self.max_translation, self.max_rotation_deg = max_translation, max_rotation_deg
+        self.peg_height = peg_height
+        self.wrench_key, self.vision_key, self.gains_key = wrench_key, vision_key, gains_key
+        self._last_gains: torch.Tensor | None = None
+
+    @property
+    def action_dim(self) -> int:
+        return MODES[self.mode]
+
+    def gains(self, action: torch.Tensor) -> torch.Tensor:
+        return gains_from_action(action, self.k_hat, self.action_map, self.residual_fraction, self.mode)
+
+    # policy → env
+    def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:
+        n = tensordict.batch_size
+        if self.mode == "constant" or "action" not in tensordict.keys():
+            action = torch.zeros(*n, max(self.action_dim, 1))
+        else:
+            action = tensordict.get("action")
+            if action.shape[-1] != self.action_dim:
+                raise ValueError(f"{self.mode} controller expects a {self.action_dim}-D gain action, "
+                                 f"got shape {tuple(action.shape)}")
+            if not torch.isfinite(action).all():
+                raise ValueError("policy action contains NaN/Inf")
+        k = self.gains(action)
+        wrench = tensordict.get(self.wrench_key)
+        if self.vision_key in tensordict.keys(include_nested=True):
+            vision = tensordict.get(self.vision_key)
+        elif bool((k[..., 6:] == 0).all()):
+            vision = torch.zeros(*n, 4)
+        else:
+            raise KeyError(f"the FVFC needs vision features under {self.vision_key} (add VisionFeatures)")
+        inc = fvfc_increment(k, wrench, vision, self.m_per_px, self.dz_ref, self.max_translation,
+                             self.max_rotation_deg)
+        depth = tensordict.get(("robot", "depth_est")).squeeze(-1).clamp(0.0, self.peg_height)
+        inc = increment_at_flange(inc, self.peg_height - 0.5 * depth)
+        self._last_gains = k.detach()
+        out = tensordict.clone(False)
+        out.set("action", inc.to(torch.float32))
+        return out
+
+    # env → policy: the gains applied (k_{t-1} for the next state)
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        gains = self._last_gains
+        n = next_tensordict.batch_size
+        if gains is None or gains.shape[:-1] != n:
+            gains = self.k_hat.expand(*n, 10)
+        next_tensordict.set(self.gains_key, gains.to(torch.float32).clone())
+        return next_tensordict
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        n = tensordict_reset.batch_size
+        k_hat = self.k_hat.expand(*n, 10).clone()
+        if self._last_gains is not None and self._last_gains.shape[:-1] == n and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(*n, 1)
+            k_hat = torch.where(mask, k_hat, self._last_gains)
+        self._last_gains = k_hat
+        tensordict_reset.set(self.gains_key, k_hat.to(torch.float32))
+        return tensordict_reset
+
+    def transform_action_spec(self, action_spec):
+        if isinstance(action_spec, Composite):
+            action_spec = action_spec.clone()
+            action_spec["action"] = self.transform_action_spec(action_spec["action"])
+            return action_spec
+        shape = action_spec.shape[:-1] + (max(self.action_dim, 1),)
+        return Bounded(-1.0, 1.0, shape=shape, dtype=torch.float32, device=action_spec.device)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        n = observation_spec.shape
+        observation_spec[self.gains_key] = Unbounded(shape=(*n, 10), dtype=torch.float32)
+        return observation_spec

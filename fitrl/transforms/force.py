@@ -1,0 +1,83 @@
+"""Force at the insertion point as a transform (paper Eqs. 4–5, reconstructed in METHOD.md §3).
+
+Per step: mean-filter the raw F/T reading over the last ``window`` control steps, remove the tool's
+weight (Eq. 4: F'_S), and transport the wrench from O_S to O_P, the centre of the peg's inserted
+region (Eq. 5): F_P = F'_S, M_P = M'_S − r_SP × F'_S with r_SP = (0, 0, −L), L = sensor lever −
+depth/2. Writes ``("force", "wrench_s")`` (F'_S, filtered) and ``("force", "wrench_p")`` ([F_P, M_P]).
+
+Example:
+    >>> from fitrl.envs import PegInHoleEnv, FitRange, decompose_fit_range
+    >>> from torchrl.envs import TransformedEnv
+    >>> base = PegInHoleEnv(decompose_fit_range(FitRange()), num_envs=2, seed=0)
+    >>> env = TransformedEnv(base, InsertionPointForce.from_env(base))
+    >>> env.reset()["force", "wrench_p"].shape
+    torch.Size([2, 6])
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import Transform
+
+from fitrl.envs.kinematics import rot_xyz
+from fitrl.envs.wrench import gravity_compensate, insertion_point_lever, wrench_at_insertion_point
+
+
+class InsertionPointForce(Transform):
+    """Mean filter + gravity compensation + transport to O_P (Eqs. 4–5)."""
+
+    def __init__(self, peg_mass: float, sensor_lever: float = 40e-3, peg_height: float = 5e-3, window: int = 3,
+                 wrench_key=("sensor", "wrench"), out_prefix: str = "force") -> None:
+        if window < 1:
+            raise ValueError(f"mean-filter window must be >= 1, got {window}")
+        if not peg_mass > 0:
+            raise ValueError(f"peg_mass must be > 0 kg, got {peg_mass}")
+        super().__init__(in_keys=[wrench_key], out_keys=[(out_prefix, "wrench_s"), (out_prefix, "wrench_p")])
+        self.peg_mass, self.sensor_lever, self.peg_height, self.window = peg_mass, sensor_lever, peg_height, window
+        self.wrench_key, self.out_prefix = wrench_key, out_prefix
+        self._history: torch.Tensor | None = None  # [N, window, 6]
+
+    @classmethod
+    def from_env(cls, env, window: int = 3) -> "InsertionPointForce":
+        cfg = env.config
+        return cls(float(env.sim.slot_cell[0].peg_mass), cfg.cup.sensor_lever, cfg.geometry.peg_height, window)
+
+    def _process(self, td: TensorDictBase, raw: torch.Tensor) -> TensorDictBase:
+        filtered = self._history.mean(dim=-2)
+        pose = td.get(("robot", "flange_pose")).to(torch.float64)
+        rot = torch.as_tensor(rot_xyz(pose[..., 3:6].reshape(-1, 3).numpy())).reshape(*pose.shape[:-1], 3, 3)
+        com_lever = self.sensor_lever - 0.5 * self.peg_height
+        w_s = gravity_compensate(filtered.to(torch.float64), self.peg_mass, com_lever, rot)
+        depth = td.get(("robot", "depth_est")).squeeze(-1).to(torch.float64)
+        lever = insertion_point_lever(self.sensor_lever, depth, self.peg_height)
+        w_p = wrench_at_insertion_point(w_s, lever)
+        td.set((self.out_prefix, "wrench_s"), w_s.to(torch.float32))
+        td.set((self.out_prefix, "wrench_p"), w_p.to(torch.float32))
+        return td
+
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        raw = next_tensordict.get(self.wrench_key)
+        if self._history is None or self._history.shape[0] != raw.shape[0]:
+            self._history = raw.unsqueeze(-2).expand(*raw.shape[:-1], self.window, 6).clone()
+        else:
+            self._history = torch.cat([self._history[..., 1:, :], raw.unsqueeze(-2)], dim=-2)
+        return self._process(next_tensordict, raw)
+
+    def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:
+        raw = tensordict_reset.get(self.wrench_key)
+        fresh = raw.unsqueeze(-2).expand(*raw.shape[:-1], self.window, 6).clone()
+        if (self._history is not None and tensordict is not None and "_reset" in tensordict.keys()
+                and self._history.shape == fresh.shape):
+            mask = tensordict.get("_reset").reshape(-1, 1, 1)
+            self._history = torch.where(mask, fresh, self._history)
+        else:
+            self._history = fresh
+        return self._process(tensordict_reset, raw)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        n = observation_spec.shape
+        observation_spec[(self.out_prefix, "wrench_s")] = Unbounded(shape=(*n, 6), dtype=torch.float32)
+        observation_spec[(self.out_prefix, "wrench_p")] = Unbounded(shape=(*n, 6), dtype=torch.float32)
+        return observation_spec
