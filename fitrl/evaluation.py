@@ -16,7 +16,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from torchrl.envs import ExplorationType, set_exploration_type
 
 from fitrl.envs.tasks import Task
@@ -82,9 +82,11 @@ def run_episodes(env, policy: Policy, seeds: Sequence[int], task_ids: Sequence[i
                  trials: Sequence[int], keep_traces: bool = False) -> list[EpisodeRecord]:
     """One episode per env slot (``len(seeds)`` = env batch size); steps until every slot is done."""
     n = env.batch_size[0]
-    reset = TensorDict({"task_id": torch.as_tensor(list(task_ids)), "episode_seed": torch.as_tensor(list(seeds))},
-                       batch_size=[n])
-    td = env.reset(reset)
+    base = env.base_env if hasattr(env, "base_env") else env
+    base.queue_reset(task_id=np.asarray(task_ids), episode_seed=np.asarray(seeds, dtype=np.int64))
+    td = env.reset()
+    if not np.array_equal(td["task_id"].numpy(), np.asarray(task_ids)):
+        raise RuntimeError("reset did not apply the requested task ids")
     done = np.zeros(n, dtype=bool)
     ret, steps = np.zeros(n), np.zeros(n, dtype=np.int64)
     maxw = np.zeros((n, 6))

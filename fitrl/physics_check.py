@@ -48,7 +48,6 @@ def run_descent(
     env = PegInHoleEnv(tasks, num_envs=n, config=config, variation=variation or VariationConfig.none(), seed=seed)
     init = torch.zeros(n, 6)
     init[:, 0] = offset_mm * 1e-3
-    init[:, 2] = env.config.episode.start_gap
     init[:, 4] = math.radians(tilt_deg)
     td = env.reset(TensorDict({"initial_error": init}, batch_size=[n]))
     action = torch.zeros(n, 6)

@@ -74,9 +74,9 @@ class PegInHoleEnv(EnvBase):
         nthread: simulation threads (default min(2, cpus)).
         seed: seeds misalignment and variation sampling.
 
-    A reset input may carry, for the reset rows: ``"task_id"`` [N] (re-assigns the slot's task),
-    ``"episode_seed"`` [N] (replays an episode), ``"initial_error"`` [N, 6] (flange start error
-    (m, rad) instead of the sampled misalignment; the seed still draws the variation).
+    Reset options (task re-assignment, episode seed, initial error) go through :meth:`queue_reset`;
+    a reset tensordict given to this base env directly may carry them as ``"task_id"`` [N],
+    ``"episode_seed"`` [N], ``"initial_error"`` [N, 6] (``TransformedEnv`` drops such keys).
     """
 
     def __init__(
@@ -119,6 +119,9 @@ class PegInHoleEnv(EnvBase):
         self.episode_variation: list[EpisodeVariation] = [EpisodeVariation.nominal() for _ in range(n)]
         self._pending = np.zeros((n, 6))  # commands delayed by control latency
         self._rng = np.random.default_rng(seed)
+        self._queued_task = np.full(n, -1, dtype=np.int64)
+        self._queued_seed = np.full(n, -1, dtype=np.int64)
+        self._queued_error = np.full((n, 6), np.nan)
         self._make_specs()
 
     # -- tasks --------------------------------------------------------------------------------
@@ -158,6 +161,35 @@ class PegInHoleEnv(EnvBase):
         self.reward_spec = Unbounded(shape=n + (1,), dtype=f32)
         self.done_spec = Composite(done=flag(), terminated=flag(), truncated=flag(), shape=n)
 
+    def queue_reset(self, ids=None, task_id=None, episode_seed=None, initial_error=None) -> None:
+        """Options for the next reset of slots ``ids`` (default all), consumed by that reset.
+
+        ``task_id`` re-assigns the slot's task; ``episode_seed`` replays an episode; ``initial_error``
+        ``[6]`` (m, rad) replaces the sampled misalignment (the start gap is added; the seed still
+        draws the variation). Each may be a scalar/row for all ``ids`` or one per slot (``[N]``,
+        ``[N, 6]``). Works through ``TransformedEnv`` and collectors, which filter reset inputs.
+        """
+        n = self.num_envs
+        ids = np.arange(n) if ids is None else np.asarray(ids, dtype=np.int64).reshape(-1)
+        as_np = lambda x: np.asarray(x.cpu().numpy() if isinstance(x, torch.Tensor) else x)  # noqa: E731
+        if task_id is not None:
+            t = np.broadcast_to(as_np(task_id).reshape(-1), (n,)) if as_np(task_id).size in (1, n) else None
+            if t is None:
+                raise ValueError(f"task_id needs 1 or {n} entries, got {as_np(task_id).size}")
+            for i in ids:
+                if not 0 <= int(t[i]) < len(self.tasks):
+                    raise ValueError(f"task_id {int(t[i])} outside [0, {len(self.tasks) - 1}] "
+                                     f"(tasks: {[x.name for x in self.tasks]})")
+                self._queued_task[i] = int(t[i])
+        if episode_seed is not None:
+            e = np.broadcast_to(as_np(episode_seed).reshape(-1), (n,))
+            self._queued_seed[ids] = e[ids]
+        if initial_error is not None:
+            err = as_np(initial_error).astype(np.float64).reshape(-1, 6)
+            if not np.all(np.isfinite(err)):
+                raise ValueError("initial_error must be finite")
+            self._queued_error[ids] = np.broadcast_to(err, (n, 6))[ids]
+
     # -- TorchRL API --------------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
         self._rng = np.random.default_rng(seed)
@@ -168,27 +200,23 @@ class PegInHoleEnv(EnvBase):
             ids = np.nonzero(tensordict["_reset"].reshape(n).cpu().numpy())[0]
         else:
             ids = np.arange(n)
-        if tensordict is not None and "task_id" in tensordict.keys(include_nested=True):
-            new_tasks = tensordict["task_id"].reshape(n).cpu().numpy()
-            for i in ids:
-                if int(new_tasks[i]) != self.slot_task[i]:
-                    self._assign(int(i), int(new_tasks[i]))
-        forced = None
-        if tensordict is not None and "episode_seed" in tensordict.keys():
-            forced = tensordict["episode_seed"].reshape(n).cpu().numpy()
-        given = None
-        if tensordict is not None and "initial_error" in tensordict.keys():
-            given = tensordict["initial_error"].reshape(n, 6).cpu().numpy().astype(np.float64)
+        if tensordict is not None:  # reset options given directly to the base env
+            opts = {k: tensordict[k] for k in ("task_id", "episode_seed", "initial_error") if k in tensordict.keys()}
+            if opts:
+                self.queue_reset(ids, **opts)
+        for i in ids:
+            if self._queued_task[i] >= 0 and self._queued_task[i] != self.slot_task[i]:
+                self._assign(int(i), int(self._queued_task[i]))
         targets = np.zeros((len(ids), 6))
         for row, i in enumerate(ids):
-            seed = int(forced[i]) if forced is not None else int(self._rng.integers(0, 2**62))
+            seed = int(self._queued_seed[i]) if self._queued_seed[i] >= 0 else int(self._rng.integers(0, 2**62))
             self.episode_seed[i] = seed
             erng = np.random.default_rng(seed)
             task = self.tasks[self.slot_task[i]]
             fit = float(self.fit_sampler(erng)) if self.fit_sampler is not None else task.fit
             start = sample_misalignment(task, erng)
-            if given is not None:
-                start = given[i].copy()
+            if not np.isnan(self._queued_error[i, 0]):
+                start = self._queued_error[i].copy()
             start[2] += self.config.episode.start_gap
             var = sample_variation(self.variation, erng, self.sim.slot_cell[i].polygon.num_sides)
             self.episode_variation[i] = var
@@ -199,6 +227,7 @@ class PegInHoleEnv(EnvBase):
             self.cmd[i] = start
             self._pending[i] = start
         self.steps[ids] = 0
+        self._queued_task[ids], self._queued_seed[ids], self._queued_error[ids] = -1, -1, np.nan
         if len(ids):
             grasp = np.stack([self.episode_variation[i].robot_error(0) for i in ids])
             self.sim.reset(ids, targets + grasp)
