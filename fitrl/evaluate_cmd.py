@@ -35,10 +35,10 @@ def evaluate_method(method: str, tasks: Sequence[Task], all_tasks: Sequence[Task
     spec = method_spec(method, k_hat=k_hat)
     index = {t.name: j for j, t in enumerate(all_tasks)}
 
-    def make_env(ts, n):
+    def make_env(ts, n, slot_tasks):
         ctrl = FVFCController(mode=spec.controller_mode, k_hat=spec.k_hat)
         return make_agent_env(ts, n, controller=ctrl, vision=vision, variation=variation,
-                              task_encoding=spec.task_encoding, seed=seed)
+                              task_encoding=spec.task_encoding, slot_tasks=slot_tasks, seed=seed)
 
     def policy_for(env):
         if not spec.learned:

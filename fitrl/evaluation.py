@@ -150,20 +150,29 @@ def summarise(method: str, task: Task, recs: Sequence[EpisodeRecord], group: str
     )
 
 
-def evaluate_tasks(make_env: Callable[[Sequence[Task], int], object], policy_for: Callable[[object], Policy],
+def evaluate_tasks(make_env: Callable[..., object], policy_for: Callable[[object], Policy],
                    method: str, tasks: Sequence[Task], trials: int, seed: int, max_envs: int = 200,
                    groups: Sequence[str] | None = None, keep_traces: bool = False
                    ) -> tuple[list[CellResult], list[EpisodeRecord]]:
-    """Run ``trials`` episodes of every task (batched, ≤ ``max_envs`` at once) and summarise per task."""
+    """Run ``trials`` episodes of every task (batched, ≤ ``max_envs`` at once) and summarise per task.
+
+    ``make_env(tasks, num_envs, slot_tasks)`` builds the env; one batch only holds tasks of one
+    geometry variant (MuJoCo's batch needs one model layout), so tasks are grouped by geometry.
+    """
     if trials <= 0:
         raise ValueError(f"trials must be > 0, got {trials}")
-    jobs = [(j, k) for j in range(len(tasks)) for k in range(trials)]
+    by_geometry: dict[tuple, list[int]] = {}
+    for j, t in enumerate(tasks):
+        by_geometry.setdefault(t.geometry_key, []).append(j)
     recs: list[EpisodeRecord] = []
-    for start in range(0, len(jobs), max_envs):
-        chunk = jobs[start:start + max_envs]
-        env = make_env(tasks, len(chunk))
-        recs += run_episodes(env, policy_for(env), [episode_seed(seed, j, k) for j, k in chunk],
-                             [j for j, _ in chunk], tasks, [k for _, k in chunk], keep_traces)
+    for idx in by_geometry.values():
+        jobs = [(j, k) for j in idx for k in range(trials)]
+        for start in range(0, len(jobs), max_envs):
+            chunk = jobs[start:start + max_envs]
+            slots = [j for j, _ in chunk]
+            env = make_env(tasks, len(chunk), slots)
+            recs += run_episodes(env, policy_for(env), [episode_seed(seed, j, k) for j, k in chunk],
+                                 slots, tasks, [k for _, k in chunk], keep_traces)
     cells = []
     for j, t in enumerate(tasks):
         cells.append(summarise(method, t, [r for r in recs if r.task == t.name],

@@ -45,16 +45,20 @@ def default_threads() -> int:
 class BatchSim:
     """The physics of N cells; no RL semantics (see :class:`fitrl.envs.peg_env.PegInHoleEnv`)."""
 
-    def __init__(self, config: SimConfig, num_envs: int, nthread: int | None = None) -> None:
+    def __init__(self, config: SimConfig, num_envs: int, nthread: int | None = None,
+                 geometry_keys: list[tuple] | None = None) -> None:
         if num_envs < 1:
             raise ValueError(f"num_envs must be >= 1, got {num_envs}")
         self.config = config
         self.num_envs = num_envs
         self._cells: dict[tuple, CellModel] = {}
-        base = self.cell_for(())
-        self._layout = (base.model.nq, base.model.nv, base.model.nu, base.model.ngeom, base.model.nbody)
-        self.slot_cell = [base] * num_envs
-        self.models = [copy.deepcopy(base.model) for _ in range(num_envs)]
+        keys = geometry_keys or [()] * num_envs
+        if len(keys) != num_envs:
+            raise ValueError(f"geometry_keys needs {num_envs} entries, got {len(keys)}")
+        base = self.cell_for(keys[0])
+        self._layout = self._layout_of(base.model)
+        self.slot_cell = [self.cell_for(k) for k in keys]
+        self.models = [copy.deepcopy(c.model) for c in self.slot_cell]
         self.slot_fit = np.zeros(num_envs)
         self._inertia = joint_inertia_diagonal(base.model)
         self.batch = mujoco.batch.Batch(base.model, num_envs, nthread=nthread or default_threads(), persistent=True)
@@ -76,14 +80,17 @@ class BatchSim:
             cfg = replace(self.config, geometry=replace(self.config.geometry, **dict(geometry_key)))
             cell = build_cell(cfg)
             if hasattr(self, "_layout"):
-                m = cell.model
-                if (m.nq, m.nv, m.nu, m.ngeom, m.nbody) != self._layout:
+                if self._layout_of(cell.model) != self._layout:
                     raise ValueError(
                         f"geometry variant {dict(geometry_key)} changes the model layout; all slots of one "
-                        f"batch must share the cross-section shape ({self.config.geometry.shape!r})"
+                        f"batch must share the geometry variant (build one env per variant)"
                     )
             self._cells[geometry_key] = cell
         return self._cells[geometry_key]
+
+    @staticmethod
+    def _layout_of(m: mujoco.MjModel) -> tuple:
+        return (m.nq, m.nv, m.nu, m.ngeom, m.nbody, m.nmesh, m.nmeshvert, m.nmeshface, m.nbvh)
 
     def set_geometry(self, i: int, geometry_key: tuple) -> None:
         cell = self.cell_for(geometry_key)

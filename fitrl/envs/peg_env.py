@@ -99,10 +99,14 @@ class PegInHoleEnv(EnvBase):
         self.num_envs = num_envs
         self.fit_sampler = fit_sampler
         self.variation = variation or VariationConfig.none()
-        self.sim = BatchSim(self.config, num_envs, nthread=nthread)
         slot_tasks = list(slot_tasks) if slot_tasks is not None else [i % len(self.tasks) for i in range(num_envs)]
         if len(slot_tasks) != num_envs:
             raise ValueError(f"slot_tasks needs {num_envs} entries, got {len(slot_tasks)}")
+        for t in slot_tasks:
+            if not 0 <= int(t) < len(self.tasks):
+                raise ValueError(f"task_id {t} outside [0, {len(self.tasks) - 1}]")
+        self.sim = BatchSim(self.config, num_envs, nthread=nthread,
+                            geometry_keys=[self.tasks[int(t)].geometry_key for t in slot_tasks])
         self.slot_task = np.zeros(num_envs, dtype=np.int64)
         for i, t in enumerate(slot_tasks):
             self._assign(i, int(t))

@@ -119,3 +119,37 @@ def sample_misalignment(task: Task, rng: np.random.Generator) -> np.ndarray:
 
 def with_fit(task: Task, fit: float, name: str | None = None) -> Task:
     return replace(task, fit=float(fit), name=name or task.name)
+
+
+#: Paper §4.4 batch groups: two clearance, three interference inside the trained range, one
+#: interference beyond it (paper G6), a hole without chamfer (G7) and a deformed (bulged) peg (G8).
+GROUP_KINDS = ("clearance", "clearance", "interference", "interference", "interference", "beyond", "no_chamfer",
+               "deformed")
+BEYOND_RANGE_FIT = -0.045e-3
+
+
+def batch_groups(fit_range: FitRange | None = None, seed: int = 2024, sigma: float = 0.02e-3,
+                 max_offset: float = 0.3e-3, max_tilt_deg: float = 0.5, deform_size: float = 5e-6) -> list[Task]:
+    """G1–G8 with fit amounts drawn from the Eq. 1 batch distribution (fixed ``seed``).
+
+    G1–G2 take the first clearance draws, G3–G5 the first interference draws, G6 is beyond the
+    range (−0.045 mm), G7 (no chamfer) and G8 (peg bulged by ``deform_size``) take the next draws of
+    any sign. The names carry the fit amount so a report can print it.
+    """
+    fr = fit_range or FitRange()
+    draws = sample_batch_fits(fr, 64, sigma=sigma, rng=np.random.default_rng(seed))
+    clear = [f for f in draws if f > 0.002e-3]
+    inter = [f for f in draws if f < -0.002e-3]
+    rest = list(draws[-2:])
+    fits = clear[:2] + inter[:3] + [BEYOND_RANGE_FIT] + rest
+    geos = [{}] * 6 + [{"chamfer": 0.0}, {"deform": "bulge", "deform_size": deform_size}]
+    return [Task(f"G{i + 1}", float(round(f, 9)), None, max_offset, max_tilt_deg, g)
+            for i, (f, g) in enumerate(zip(fits, geos))]
+
+
+def fit_sweep(low: float = -0.05e-3, high: float = 0.05e-3, points: int = 11, max_offset: float = 0.3e-3,
+              max_tilt_deg: float = 0.5) -> list[Task]:
+    """Tasks at evenly spaced fit amounts, for the success-vs-fit curve."""
+    if points < 2:
+        raise ValueError(f"a sweep needs >= 2 points, got {points}")
+    return [Task(f"f{f * 1e3:+.3f}", float(f), None, max_offset, max_tilt_deg) for f in np.linspace(low, high, points)]

@@ -1,0 +1,79 @@
+# fitrl train: the default run (FVFC-MTRL, METHOD.md §5). Every other config is merged over this
+# file, and `key=value` overrides over both; a key that is not here is an error.
+# Keys marked (run control) may change on --resume; all others are part of the config hash.
+
+name: null             # (run control) run folder runs_dir/<name>; null: <config>-<algo>[-<task>]-s<seed>-<time>
+runs_dir: runs         # (run control)
+algo: mtsac            # mtsac | sac (STRL, one policy per task) | dr (domain randomisation) | mdrl
+tasks: [T1, T2, T3, T4]  # task set of mtsac; the evaluation set of dr
+task: T1               # the single training task of sac / mdrl
+seed: 0
+total_steps: 100000    # (run control) collected env transitions
+warmup_steps: 2000     # first transitions collected with the k-hat policy (a = 0 + noise), no updates
+utd: 1.0               # updates per collected transition (paper: 1)
+threads: 2             # (run control) torch.set_num_threads
+
+fit:                   # METHOD.md §1 (mm)
+  range_mm: [-0.04, 0.04]
+  n_subtasks: 4        # Eq. 2
+  dr_distribution: uniform  # dr: f drawn at every reset, uniform | batch (Eq. 1, truncated normal)
+  dr_sigma_mm: 0.02    # Eq. 1 sigma for dr_distribution=batch
+
+env:
+  vision: analytic     # analytic | rendered | ground_truth
+  variation: realistic # none | realistic | one factor name (fitrl.envs.variation.FACTORS)
+  variation_overrides: {}  # range overrides, e.g. {friction: [0.1, 0.3]}
+  frames: 5            # m, Eq. 16
+
+controller:            # Eq. 14 (fitrl.transforms.controller)
+  k_hat: null          # 10 gains; null: DEFAULT_K_HAT (FVFC-CP). mdrl uses k_hat[:6] and k_V = 0
+  action_map: residual # residual | bounds
+  residual_fraction: 0.2
+
+network:
+  preset: default      # fitrl.networks.NETWORK_PRESETS: default | paper | tiny
+  batch_per_task: null # null: the preset's
+  min_scale: 1.0e-4
+
+loss:
+  gamma: 0.99
+  tau: 0.005
+  lr_actor: 3.0e-4
+  lr_critic: 3.0e-4
+  lr_alpha: 3.0e-4
+  alpha_init: 1.0
+  target_entropy: auto # auto = -dim(a), or a number
+  loss_function: smooth_l1
+  pcgrad: true         # Eq. 20 over per-task actor and critic gradients (mtsac only)
+  pcgrad_reduction: mean  # mean | sum (PCGrad paper Alg. 1)
+  critic_warmup_updates: 0  # first updates train critics and alpha only
+
+buffer:
+  capacity_per_task: 100000
+  storage: memmap      # memmap (files under the run folder) | lazy (RAM)
+
+selector:
+  mode: balanced       # Eq. 18: balanced | proportional (as printed) | uniform
+  warmup_mode: balanced  # used while warming up (fills every buffer; proportional alone locks on)
+
+collection:
+  mode: parallel       # sequential (one robot, one episode at a time) | parallel (N envs)
+  num_envs: 4          # parallel: N slots, round-robin over the training tasks
+  frames_per_env: 1    # parallel: k, frames_per_batch = N * k
+  parallel_tasks: round_robin  # parallel: round_robin (fixed slots) | selector (re-pick at reset)
+  warmup_noise: 0.1    # std of the Gaussian action noise around a = 0 (k-hat) during warm-up
+
+eval:                  # (run control) deterministic evaluation on the training tasks
+  interval: 10000      # env steps; 0 = only at the end
+  trials: 20           # per task
+  seed: 1000           # selection seed set (report on another one with `fitrl evaluate`)
+  max_envs: 100
+
+checkpoint:            # (run control)
+  interval: 10000      # env steps; 0 = only at the end
+
+logger:                # (run control) CSV (torchrl CSVLogger) is always written under logs/
+  wandb: true          # offline unless WANDB_MODE says otherwise (disabled: off)
+  project: fitrl
+  log_interval: 100    # updates between loss/alpha logs (no host sync in between)
+  progress: true       # tqdm bar
