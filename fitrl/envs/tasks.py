@@ -121,8 +121,9 @@ def with_fit(task: Task, fit: float, name: str | None = None) -> Task:
     return replace(task, fit=float(fit), name=name or task.name)
 
 
-#: Paper §4.4 batch groups: two clearance, three interference inside the trained range, one
-#: interference beyond it (paper G6), a hole without chamfer (G7) and a deformed (bulged) peg (G8).
+#: Paper §4.4 / Table 6 batch groups: two clearance (G1–G2), three interference inside the trained
+#: range (G3–G5), one interference beyond it (G6), and two hard interference groups: a hole without
+#: chamfer (G7) and a deformed (bulged) peg (G8).
 GROUP_KINDS = ("clearance", "clearance", "interference", "interference", "interference", "beyond", "no_chamfer",
                "deformed")
 BEYOND_RANGE_FIT = -0.045e-3
@@ -133,15 +134,14 @@ def batch_groups(fit_range: FitRange | None = None, seed: int = 2024, sigma: flo
     """G1–G8 with fit amounts drawn from the Eq. 1 batch distribution (fixed ``seed``).
 
     G1–G2 take the first clearance draws, G3–G5 the first interference draws, G6 is beyond the
-    range (−0.045 mm), G7 (no chamfer) and G8 (peg bulged by ``deform_size``) take the next draws of
-    any sign. The names carry the fit amount so a report can print it.
+    range (−0.045 mm), G7 (no chamfer) and G8 (peg bulged by ``deform_size``) take the next two
+    interference draws (the paper's G7/G8 are interference fits).
     """
     fr = fit_range or FitRange()
     draws = sample_batch_fits(fr, 64, sigma=sigma, rng=np.random.default_rng(seed))
     clear = [f for f in draws if f > 0.002e-3]
     inter = [f for f in draws if f < -0.002e-3]
-    rest = list(draws[-2:])
-    fits = clear[:2] + inter[:3] + [BEYOND_RANGE_FIT] + rest
+    fits = clear[:2] + inter[:3] + [BEYOND_RANGE_FIT] + inter[3:5]
     geos = [{}] * 6 + [{"chamfer": 0.0}, {"deform": "bulge", "deform_size": deform_size}]
     return [Task(f"G{i + 1}", float(round(f, 9)), None, max_offset, max_tilt_deg, g)
             for i, (f, g) in enumerate(zip(fits, geos))]

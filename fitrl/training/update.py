@@ -1,0 +1,117 @@
+"""One MTSAC gradient step (paper §3.3): Eq. 19 losses, Eq. 20 PCGrad, Eq. 21 α, then soft targets.
+
+::
+
+    out = loss(batch)                                  # B_1 … B_n, one mini-batch per task (Eq. 19)
+    PCGrad(actor terms) -> actor .grad                 # Eq. 20, separately for the actor …
+    PCGrad(critic terms) -> critic .grad               # … and for the twin critics
+    loss_alpha.backward()                              # Eq. 21, each log α_j its own gradient
+    Adam steps (all backward passes first), SoftUpdate(τ)
+
+Without PCGrad (one task, or ``pcgrad=False``) the three scalar losses are summed and back-propagated
+once. No ``.item()``: :meth:`SACUpdater.update` returns one detached stats vector (names in
+:meth:`SACUpdater.stat_names`) that the loop averages every few updates.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.objectives import SoftUpdate
+
+from fitrl.losses import MTSACLoss, pcgrad_backward
+
+__all__ = ["SACUpdater"]
+
+
+def _params(td_params) -> list[torch.nn.Parameter]:
+    return [p for p in td_params.values(True, True) if p.requires_grad]
+
+
+class SACUpdater:
+    """Optimisers, target updater and PCGrad for an :class:`~fitrl.losses.MTSACLoss`.
+
+    Args:
+        loss: the loss module (its ``log_alpha`` has one entry per task).
+        lr_actor, lr_critic, lr_alpha: Adam learning rates (paper: 3e-4).
+        tau: soft target update rate.
+        pcgrad: PCGrad over the per-task gradients (used only with more than one task).
+        pcgrad_reduction: ``"mean"`` or ``"sum"`` (see :func:`fitrl.losses.pcgrad`).
+        critic_warmup_updates: the first updates leave the actor alone (critics and α only).
+        seed: seeds PCGrad's random task order.
+    """
+
+    def __init__(self, loss: MTSACLoss, *, lr_actor: float = 3e-4, lr_critic: float = 3e-4,
+                 lr_alpha: float = 3e-4, tau: float = 0.005, pcgrad: bool = True,
+                 pcgrad_reduction: str = "mean", critic_warmup_updates: int = 0, seed: int = 0) -> None:
+        self.loss = loss
+        self.num_tasks = int(loss.num_tasks)
+        self.actor_params = _params(loss.actor_network_params)
+        self.critic_params = _params(loss.qvalue_network_params)
+        self.opt_actor = torch.optim.Adam(self.actor_params, lr=lr_actor)
+        self.opt_critic = torch.optim.Adam(self.critic_params, lr=lr_critic)
+        self.opt_alpha = torch.optim.Adam([loss.log_alpha], lr=lr_alpha)
+        self.target_updater = SoftUpdate(loss, tau=tau)
+        self.use_pcgrad = bool(pcgrad) and self.num_tasks > 1
+        self.pcgrad_reduction = pcgrad_reduction
+        self.critic_warmup_updates = int(critic_warmup_updates)
+        self.generator = torch.Generator().manual_seed(int(seed))
+        self.updates = 0
+        self._zero = torch.zeros(())
+
+    def stat_names(self) -> list[str]:
+        n = self.num_tasks
+        return (["loss_actor", "loss_critic", "loss_alpha", "entropy", "conflict_actor", "conflict_critic"]
+                + [f"alpha_{j}" for j in range(n)] + [f"loss_critic_{j}" for j in range(n)]
+                + [f"loss_actor_{j}" for j in range(n)])
+
+    def update(self, batch: TensorDictBase) -> torch.Tensor:
+        """One gradient step on a flat batch (``"task_id"`` per row); returns detached stats."""
+        out = self.loss(batch)
+        for opt in (self.opt_actor, self.opt_critic, self.opt_alpha):
+            opt.zero_grad(set_to_none=True)
+        train_actor = self.updates >= self.critic_warmup_updates
+        conf_a = conf_q = self._zero
+        if self.use_pcgrad:
+            terms = out["task_terms"].unbind(0)
+            if train_actor:
+                conf_a = pcgrad_backward([t["loss_actor"] for t in terms], self.actor_params,
+                                         self.pcgrad_reduction, self.generator)["conflict_frac"]
+            conf_q = pcgrad_backward([t["loss_qvalue"] for t in terms], self.critic_params,
+                                     self.pcgrad_reduction, self.generator)["conflict_frac"]
+            out["loss_alpha"].backward()
+        else:
+            total = out["loss_qvalue"] + out["loss_alpha"]
+            if train_actor:
+                total = total + out["loss_actor"]
+            total.backward()
+        # all backward passes are done: now the steps (MTSACLoss docstring)
+        if train_actor:
+            self.opt_actor.step()
+        self.opt_critic.step()
+        self.opt_alpha.step()
+        self.target_updater.step()
+        self.updates += 1
+        head = torch.stack([out["loss_actor"], out["loss_qvalue"], out["loss_alpha"], out["entropy"],
+                            conf_a.to(torch.float32), conf_q.to(torch.float32)])
+        return torch.cat([head, out["alpha"], out["loss_qvalue_per_task"], out["loss_actor_per_task"]]).detach()
+
+    # ------------------------------------------------------------------ checkpoint
+    def state_dict(self) -> dict[str, Any]:
+        """Optimisers, PCGrad RNG and the update count (the networks live in ``loss.state_dict()``)."""
+        return {
+            "opt_actor": self.opt_actor.state_dict(),
+            "opt_critic": self.opt_critic.state_dict(),
+            "opt_alpha": self.opt_alpha.state_dict(),
+            "pcgrad_rng": self.generator.get_state(),
+            "updates": int(self.updates),
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.opt_actor.load_state_dict(state["opt_actor"])
+        self.opt_critic.load_state_dict(state["opt_critic"])
+        self.opt_alpha.load_state_dict(state["opt_alpha"])
+        self.generator.set_state(state["pcgrad_rng"])
+        self.updates = int(state["updates"])
