@@ -35,9 +35,10 @@ def build_parser() -> argparse.ArgumentParser:
     ph.add_argument("--json", action="store_true")
     ph.set_defaults(func=_cmd_physics)
 
-    from fitrl import evaluate_cmd
+    from fitrl import evaluate_cmd, train_cmd
 
     evaluate_cmd.add_parser(sub)
+    train_cmd.add_parser(sub)
     return p
 
 

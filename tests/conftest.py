@@ -1,6 +1,9 @@
 import os
 
 os.environ.setdefault("WANDB_MODE", "offline")
+# torchrl's "no target network updater" warning, raised on every loss call of a bare loss module,
+# costs seconds per call under pytest's warning capture
+os.environ.setdefault("RL_WARNINGS", "False")
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 

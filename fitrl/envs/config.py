@@ -71,10 +71,14 @@ class CupConfig:
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """Two orthogonal side cameras (paper Fig. 3): cam1 looks along +y, cam2 along +x."""
+    """Two orthogonal side cameras (paper Fig. 3): cam1 at −y looks along +y, cam2 at +x along −x.
+
+    1280 × 480 px at 100 px/mm spans 12.8 × 4.8 mm, so the 10 mm peg's outer silhouette edges are in
+    view (see :mod:`fitrl.envs.vision` for why a 640 px image cannot measure e_x without a yaw bias).
+    """
 
     scale_px_per_mm: float = 100.0
-    width: int = 640
+    width: int = 1280
     height: int = 480
     distance: float = 0.15  # camera to hole axis (m)
     elevation: float = 0.5e-3  # optical axis height above the hole mouth (m)

@@ -1,5 +1,10 @@
-"""Transforms: task one-hot encoding (Eqs. 16–17) and its inverse (Eq. 23)."""
+"""TorchRL transforms: force at O_P (Eqs. 4–5), vision features (Eq. 6), the FVFC controller
+(Eqs. 7–9, 14), the state stack (Eqs. 12, 16) and the task one-hot with its inverse (Eqs. 17, 23)."""
 
+from fitrl.transforms.controller import FVFCController, fvfc_increment, gains_from_action
+from fitrl.transforms.force import InsertionPointForce
+from fitrl.transforms.state import StateSpec, state_transforms
+from fitrl.transforms.vision import VisionConfig, VisionFeatures
 from fitrl.transforms.task_encoding import (
     TaskEncoding,
     TaskStrip,
@@ -8,4 +13,5 @@ from fitrl.transforms.task_encoding import (
     strip_task_encoding,
 )
 
-__all__ = ["TaskEncoding", "TaskStrip", "decode_task_id", "encode_task", "strip_task_encoding"]
+__all__ = ["FVFCController", "fvfc_increment", "gains_from_action", "InsertionPointForce", "StateSpec",
+           "state_transforms", "VisionConfig", "VisionFeatures", "TaskEncoding", "TaskStrip", "decode_task_id", "encode_task", "strip_task_encoding"]
