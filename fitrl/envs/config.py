@@ -113,7 +113,7 @@ class EpisodeConfig:
     step_penalty: float = 0.05  # k_stp
     success_reward: float = 20.0  # k_s
     failure_reward: float = -10.0  # k_f
-    fault_speed: float = 0.5  # peg speed (m/s) that counts as an ejection
+    fault_speed: float = 5.0  # peg speed (m/s) that counts as an ejection (contact spikes reach ~1 m/s)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,172 @@
+"""``fitrl distill RUN_DIR``: multi-teacher policy distillation (paper §3.4, Eqs. 22–24).
+
+Loads the MTRL run's saved per-task replay buffers and its actor (the teachers: the shared actor under
+each task's one-hot), labels every stored state with its task's teacher (μ, σ), strips the task
+encoding (Eq. 23) and trains a fresh, task-agnostic student (deeper/wider LSTM, no task input) with
+KL(teacher ‖ student) (Eq. 24), a held-out split and early stopping. Per-epoch held-out MSE of μ
+and σ (Fig. 8) goes to CSV (always) and wandb. Optional DAgger: the student acts on every subtask,
+the teachers label the visited states, the student retrains on the union.
+
+The student is written to ``RUN_DIR/<out>/`` (default ``student``) in the ``fitrl.policies`` format, so
+``fitrl evaluate --method fvfc-mtrl-pd --run RUN_DIR/student`` loads it. Nothing existing is
+overwritten.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import torch
+
+import fitrl
+from fitrl.collectors.replay import load_task_buffers
+from fitrl.distill_trainer import dataset_from_buffers, label_with_teacher, train_student
+from fitrl.networks import make_actor, network_kwargs
+from fitrl.policies import load_actor, make_policy_env, policy_tasks, save_actor, write_json_atomic
+from fitrl.training.logs import RunLogger
+from fitrl.transforms.task_encoding import strip_task_encoding
+
+#: The student: deeper and wider than the default teacher (paper §3.4), still cheap to run.
+STUDENT_NETWORK = {"extractor": "lstm", "lstm_hidden": 64, "lstm_layers": 3, "mlp_hidden": (256, 256)}
+
+
+def _check_teacher(run_dir: Path, meta: dict) -> None:
+    if meta.get("method") == "fvfc-mtrl-pd" or meta.get("algo") == "distilled":
+        raise ValueError(f"{run_dir} holds a distilled student, not an MTRL teacher: give the MTRL run folder")
+    if not meta.get("task_encoding"):
+        raise ValueError(f"{run_dir} holds a {meta.get('algo')!r} actor without task input; distillation needs "
+                         "the multi-task (mtsac) teacher")
+    if not meta.get("buffers") or not (run_dir / meta["buffers"]).exists():
+        raise FileNotFoundError(f"{run_dir}: no saved replay buffers ({meta.get('buffers')!r}); run `fitrl train` "
+                                "to the end with an mtsac config")
+
+
+def dagger_states(student, teacher, meta: dict, episodes_per_task: int, seed: int) -> dict:
+    """Roll the student out on every training subtask; label the visited states with the teachers."""
+    from fitrl.evaluation import episode_seed
+    from fitrl.policies import actor_policy
+
+    tasks = policy_tasks(meta, "train")
+    n = len(tasks) * episodes_per_task
+    env = make_policy_env(meta, tasks, n, seed=seed, slot_tasks=[j for j in range(len(tasks))
+                                                                  for _ in range(episodes_per_task)])
+    ids = [j for j in range(len(tasks)) for _ in range(episodes_per_task)]
+    env.base_env.queue_reset(task_id=ids, episode_seed=[episode_seed(seed, j, k) for j in range(len(tasks))
+                                                         for k in range(episodes_per_task)])
+    num_tasks = int(meta["num_tasks"])
+    pol_meta = dict(meta, obs_shape=[meta["obs_shape"][0], meta["obs_shape"][1] - num_tasks])
+    policy = actor_policy(student, pol_meta)
+    td = env.reset()
+    obs, tid = [], []
+    done = torch.zeros(n, dtype=torch.bool)
+    for _ in range(env.base_env.config.episode.max_steps):
+        live = ~done
+        obs.append(td["observation"][live].clone())
+        tid.append(td["task_id"][live].clone())
+        stripped = td.clone()
+        stripped.set("observation", strip_task_encoding(td["observation"], num_tasks))
+        td.set("action", policy(stripped)["action"])
+        td = env.step(td)
+        done |= td["next", "done"].squeeze(-1)
+        if done.all():
+            break
+        td = env.step_mdp(td)
+    obs_enc, task_id = torch.cat(obs), torch.cat(tid)
+    loc, scale = label_with_teacher(teacher, obs_enc, task_id, num_tasks)
+    return {"observation": strip_task_encoding(obs_enc, num_tasks), "teacher_loc": loc, "teacher_scale": scale,
+            "task_id": task_id}
+
+
+def distill(run_dir: str | Path, out: str = "student", epochs: int = 60, batch_size: int = 512, lr: float = 1e-3,
+            patience: int = 8, val_fraction: float = 0.1, seed: int = 0, dagger_rounds: int = 0,
+            dagger_episodes: int = 25, network: dict | None = None, teacher: str = "best",
+            max_samples: int | None = None) -> dict:
+    """Run the distillation stage; returns the summary written to ``<out>/distill.json``."""
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise FileNotFoundError(f"run folder {run_dir} does not exist")
+    out_dir = run_dir / out
+    if (out_dir / "actor.pt").exists():
+        raise FileExistsError(f"{out_dir} already holds a student; choose another --out")
+    teacher_actor, meta = load_actor(run_dir, teacher)
+    _check_teacher(run_dir, meta)
+    torch.manual_seed(seed)
+    t0 = time.time()
+    buffers = load_task_buffers(run_dir / meta["buffers"], storage="lazy")
+    num_tasks = int(meta["num_tasks"])
+    data = dataset_from_buffers(buffers, teacher_actor, num_tasks)
+    if max_samples is not None and data["observation"].shape[0] > max_samples:
+        keep = torch.randperm(data["observation"].shape[0], generator=torch.Generator().manual_seed(seed))[:max_samples]
+        data = {k: v[keep] for k, v in data.items()}
+    m, d_enc = meta["obs_shape"]
+    student_net = dict(STUDENT_NETWORK if network is None else network)
+    student = make_actor((m, d_enc - num_tasks), int(meta["action_dim"]), **network_kwargs(student_net))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    logger = RunLogger(out_dir / "logs", "distill", wandb_dir=out_dir, config={"teacher": str(run_dir), **student_net})
+    epoch_offset = [0]
+
+    def log(epoch: int, metrics: dict) -> None:
+        logger.log({f"distill/{k}": v for k, v in metrics.items() if isinstance(v, (int, float))},
+                   epoch_offset[0] + epoch)
+
+    histories = []
+    hist = train_student(student, data["observation"], data["teacher_loc"], data["teacher_scale"], epochs=epochs,
+                         batch_size=batch_size, lr=lr, val_fraction=val_fraction, patience=patience, seed=seed,
+                         task_id=data["task_id"], logger_fn=log)
+    histories.append(hist)
+    for r in range(dagger_rounds):
+        extra = dagger_states(student, teacher_actor, meta, dagger_episodes, seed + 100 + r)
+        data = {k: torch.cat([data[k], extra[k]]) for k in data}
+        epoch_offset[0] += len(hist["epoch"])
+        hist = train_student(student, data["observation"], data["teacher_loc"], data["teacher_scale"],
+                             epochs=epochs, batch_size=batch_size, lr=lr, val_fraction=val_fraction,
+                             patience=patience, seed=seed + r + 1, task_id=data["task_id"], logger_fn=log)
+        histories.append(hist)
+    logger.close()
+    student_meta = {
+        **{k: v for k, v in meta.items() if k not in ("weights", "buffers")},
+        "algo": "distilled", "method": "fvfc-mtrl-pd", "obs_shape": [m, d_enc - num_tasks], "task_encoding": False,
+        "network": {k: list(v) if isinstance(v, tuple) else v for k, v in student_net.items()},
+        "teacher_run": str(run_dir), "fitrl_version": fitrl.__version__,
+    }
+    save_actor(out_dir, student, student_meta, "final", samples=int(data["observation"].shape[0]))
+    save_actor(out_dir, student, student_meta, "best", samples=int(data["observation"].shape[0]))
+    summary = {
+        "samples": int(data["observation"].shape[0]), "dagger_rounds": dagger_rounds,
+        "best_val_kl": [float(h["best_val_kl"]) for h in histories],
+        "val_mse_loc": [float(h["val_mse_loc"][h["best_epoch"]]) for h in histories],
+        "val_mse_scale": [float(h["val_mse_scale"][h["best_epoch"]]) for h in histories],
+        "seconds": round(time.time() - t0, 1), "student_dir": str(out_dir),
+        "histories": histories,
+    }
+    write_json_atomic(out_dir / "distill.json", json.loads(json.dumps(summary, default=float)))
+    return summary
+
+
+def _run(args: argparse.Namespace) -> int:
+    s = distill(args.run_dir, out=args.out, epochs=args.epochs, batch_size=args.batch_size, lr=args.lr,
+                patience=args.patience, seed=args.seed, dagger_rounds=args.dagger_rounds,
+                dagger_episodes=args.dagger_episodes, teacher=args.teacher, max_samples=args.max_samples)
+    brief = {k: v for k, v in s.items() if k != "histories"}
+    print(json.dumps(brief, indent=2) if args.json else "\n".join(f"{k}: {v}" for k, v in brief.items()))
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("distill", help="distil the MTRL teachers of a run into one task-agnostic student")
+    p.add_argument("run_dir")
+    p.add_argument("--out", default="student")
+    p.add_argument("--epochs", type=int, default=60)
+    p.add_argument("--batch-size", type=int, default=512)
+    p.add_argument("--lr", type=float, default=1e-3)
+    p.add_argument("--patience", type=int, default=8)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--teacher", default="best", choices=["best", "final"])
+    p.add_argument("--dagger-rounds", type=int, default=0, help="DAgger refinement rounds (0: off)")
+    p.add_argument("--dagger-episodes", type=int, default=25, help="student episodes per subtask per round")
+    p.add_argument("--max-samples", type=int, default=None)
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=_run)
