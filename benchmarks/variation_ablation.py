@@ -43,7 +43,7 @@ def main() -> None:
     table, spread = [], {}
     for method in args.methods.split(","):
         for name, var in settings:
-            cells, recs = evaluate_method(method, tasks, tasks, args.trials, args.seed, var, k_hat=k_hat)
+            cells, recs = evaluate_method(method, tasks, args.trials, args.seed, var, k_hat=k_hat)
             for c in cells:
                 table.append({"method": method, "variation": name, "task": c.task, "success_rate": c.success_rate,
                               "max_force_n": c.max_force_n, "max_moment_nm": c.max_moment_nm,

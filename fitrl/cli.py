@@ -35,10 +35,14 @@ def build_parser() -> argparse.ArgumentParser:
     ph.add_argument("--json", action="store_true")
     ph.set_defaults(func=_cmd_physics)
 
-    from fitrl import evaluate_cmd, train_cmd
+    from fitrl import distill_cmd, evaluate_cmd, pipeline, report, train_cmd, vision_check
 
     evaluate_cmd.add_parser(sub)
     train_cmd.add_parser(sub)
+    vision_check.add_parser(sub)
+    distill_cmd.add_parser(sub)
+    report.add_parser(sub)
+    pipeline.add_parser(sub)
     return p
 
 

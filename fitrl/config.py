@@ -37,6 +37,8 @@ __all__ = [
     "config_diff",
     "config_hash",
     "load_config",
+    "load_saved_config",
+    "make_variation",
     "merge_overrides",
     "to_container",
     "validate_config",
@@ -118,6 +120,13 @@ def load_config(name: str | None = None, overrides: Sequence[str] = ()) -> DictC
     if name and name != "default":
         f = _config_file(name)
         cfg = _merge(cfg, OmegaConf.load(f), f"config {f.name}")
+    return merge_overrides(cfg, overrides)
+
+
+def load_saved_config(path: str | os.PathLike, overrides: Sequence[str] = ()) -> DictConfig:
+    """A run folder's ``config.yaml`` merged over ``default.yaml`` (struct mode), then overrides."""
+    base = load_config(None, [])
+    cfg = _merge(base, OmegaConf.load(path), str(path))
     return merge_overrides(cfg, overrides)
 
 
@@ -279,18 +288,22 @@ def validate_config(cfg: DictConfig) -> DictConfig:
 
 def variation_config(cfg: DictConfig):
     """The :class:`~fitrl.envs.variation.VariationConfig` of ``env.variation`` (+ overrides)."""
+    over = to_container(cfg.env.variation_overrides) if cfg.env.variation_overrides is not None else {}
+    return make_variation(cfg.env.variation, over)
+
+
+def make_variation(name: str, overrides: dict | None = None):
+    """``none`` | ``realistic`` | one factor name, with optional range overrides."""
     from fitrl.envs.variation import FACTORS, VariationConfig, variation_from_dict
 
-    name = cfg.env.variation
-    over = to_container(cfg.env.variation_overrides) if cfg.env.variation_overrides is not None else {}
     if not isinstance(name, str):
         raise ValueError(f"env.variation={name!r}: expected none, realistic or a factor name")
-    if not over:
+    if not overrides:
         return VariationConfig.from_name(name)
     if name in ("none", "realistic"):
-        return variation_from_dict({"mode": name, **over})
+        return variation_from_dict({"mode": name, **overrides})
     if name in FACTORS:
-        return variation_from_dict({"mode": "realistic", "enabled": [name], **over})
+        return variation_from_dict({"mode": "realistic", "enabled": [name], **overrides})
     return VariationConfig.from_name(name)  # raises with the allowed names
 
 

@@ -12,7 +12,7 @@ import json
 from typing import Sequence
 
 from fitrl.agent_env import make_agent_env
-from fitrl.envs.tasks import FitRange, Task, decompose_fit_range
+from fitrl.envs.tasks import FitRange, Task, batch_groups, decompose_fit_range
 from fitrl.envs.variation import VariationConfig
 from fitrl.evaluation import CellResult, evaluate_tasks, zero_policy
 from fitrl.methods import METHODS, method_spec
@@ -28,29 +28,42 @@ def select_tasks(names: Sequence[str], all_tasks: Sequence[Task]) -> list[Task]:
     return [by_name[n] for n in names]
 
 
-def evaluate_method(method: str, tasks: Sequence[Task], all_tasks: Sequence[Task], trials: int, seed: int,
-                    variation: VariationConfig, vision: str = "analytic", policy_loader=None,
-                    k_hat=None, keep_traces: bool = False, max_envs: int = 200):
-    """Evaluate one method; ``policy_loader(spec, task_index) -> policy`` for learned methods."""
+def evaluate_method(method: str, tasks: Sequence[Task], trials: int, seed: int, variation: VariationConfig,
+                    vision: str = "analytic", run_dir: str | None = None, which: str = "best", k_hat=None,
+                    keep_traces: bool = False, max_envs: int = 200, groups: Sequence[str] | None = None):
+    """Evaluate one method on ``tasks``; learned methods load their actor (and controller) from ``run_dir``.
+
+    A multi-task actor (fvfc-mtrl) is given the task id, so ``tasks`` must be its training task list.
+    """
     spec = method_spec(method, k_hat=k_hat)
-    index = {t.name: j for j, t in enumerate(all_tasks)}
+    if spec.learned:
+        if run_dir is None:
+            raise ValueError(f"method {method!r} is learned: give its run folder (--run RUN_DIR)")
+        from fitrl.policies import actor_policy, load_actor, make_policy_env
 
-    def make_env(ts, n, slot_tasks):
-        ctrl = FVFCController(mode=spec.controller_mode, k_hat=spec.k_hat)
-        return make_agent_env(ts, n, controller=ctrl, vision=vision, variation=variation,
-                              task_encoding=spec.task_encoding, slot_tasks=slot_tasks, seed=seed)
+        actor, meta = load_actor(run_dir, which)
+        if method == "fvfc-mtrl-pd" and meta.get("task_encoding"):
+            raise ValueError(f"{run_dir} holds a task-conditioned actor; fvfc-mtrl-pd needs the distilled student")
+        if method != "fvfc-mtrl-pd" and meta.get("algo") == "distilled":
+            raise ValueError(f"{run_dir} holds a distilled student; use it as fvfc-mtrl-pd")
+        pol = actor_policy(actor, meta)
 
-    def policy_for(env):
-        if not spec.learned:
+        def make_env(ts, n, slot_tasks):
+            return make_policy_env(meta, ts, n, seed=seed, vision=vision, variation=variation, slot_tasks=slot_tasks)
+
+        def policy_for(env):
+            return pol
+    else:
+        def make_env(ts, n, slot_tasks):
+            ctrl = FVFCController(mode=spec.controller_mode, k_hat=spec.k_hat)
+            return make_agent_env(ts, n, controller=ctrl, vision=vision, variation=variation,
+                                  task_encoding=spec.task_encoding, slot_tasks=slot_tasks, seed=seed)
+
+        def policy_for(env):
             return zero_policy(env.action_spec.shape[-1])
-        if policy_loader is None:
-            raise ValueError(f"method {method!r} is learned: give a run folder (--run RUN_DIR)")
-        return policy_loader(spec, env)
 
-    # the task set is evaluated as listed; task ids index it (so the one-hot of a learned
-    # multi-task policy must be built from the same list: the training task set)
     return evaluate_tasks(make_env, policy_for, method, list(tasks), trials, seed, max_envs=max_envs,
-                          keep_traces=keep_traces)
+                          keep_traces=keep_traces, groups=groups)
 
 
 def format_rows(rows: Sequence[dict]) -> str:
@@ -73,12 +86,18 @@ def _run(args: argparse.Namespace) -> int:
             raise ValueError(f"unknown method {m!r}; allowed: {', '.join(METHODS)}")
     if args.trials <= 0:
         raise ValueError(f"--trials must be > 0, got {args.trials}")
-    all_tasks = decompose_fit_range(FitRange())
-    tasks = select_tasks([t.strip() for t in args.tasks.split(",")], all_tasks)
+    if args.groups:
+        all_groups = batch_groups()
+        tasks = select_tasks([t.strip() for t in args.groups.split(",")], all_groups)
+        groups = [t.name for t in tasks]
+    else:
+        tasks = select_tasks([t.strip() for t in args.tasks.split(",")], decompose_fit_range(FitRange()))
+        groups = None
     variation = VariationConfig.from_name(args.variation)
     rows: list[dict] = []
     for m in methods:
-        cells, _ = evaluate_method(m, tasks, all_tasks, args.trials, args.seed, variation, vision=args.vision)
+        cells, _ = evaluate_method(m, tasks, args.trials, args.seed, variation, vision=args.vision, run_dir=args.run,
+                                   which=args.which, groups=groups)
         rows += [c.row() for c in cells]
     out = json_safe({"rows": rows})
     print(json.dumps(out, indent=2) if args.json else format_rows(out["rows"]))
@@ -88,7 +107,10 @@ def _run(args: argparse.Namespace) -> int:
 def add_parser(sub) -> None:
     p = sub.add_parser("evaluate", help="evaluate methods on subtasks (success, reward, max forces, steps)")
     p.add_argument("--method", default="fvfc-cp,fbcc", help=f"comma-separated, of: {', '.join(METHODS)}")
-    p.add_argument("--tasks", default="T1,T2,T3,T4")
+    p.add_argument("--tasks", default="T1,T2,T3,T4", help="subtasks E1-E4 (named T1..T4)")
+    p.add_argument("--groups", default=None, help="batch groups instead of subtasks, e.g. G1,G2,...,G8")
+    p.add_argument("--run", default=None, help="run folder of a learned method (fitrl train / distill output)")
+    p.add_argument("--which", default="best", choices=["best", "final"], help="checkpoint of a learned method")
     p.add_argument("--trials", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--variation", default="realistic", help="none | realistic | one factor name")

@@ -210,7 +210,8 @@ def save_task_buffers(buffers: ReplayBufferEnsemble, path: str | os.PathLike) ->
     members = _members(buffers)
     kinds = {"memmap" if isinstance(rb.storage, LazyMemmapStorage) else "lazy" for rb in members}
     for j, rb in enumerate(members):
-        rb.dumps(path / f"task_{j}")
+        if len(rb):  # an empty (never written) storage cannot be dumped; load leaves it empty
+            rb.dumps(path / f"task_{j}")
     rng = buffers._rng  # the ensemble's sampling generator (shared by its members)
     if rng is not None:
         torch.save(rng.get_state(), path / "rng_state.pt")
@@ -262,7 +263,8 @@ def load_task_buffers(
     )
     bsz = batch_size_per_task or meta["batch_size_per_task"]
     for j, rb in enumerate(_members(buffers)):
-        rb.loads(path / f"task_{j}")
+        if meta["counts"][j]:
+            rb.loads(path / f"task_{j}")
         rb._batch_size = bsz  # loads() restores the saved batch size; honour an override
     if seed is None and (path / "rng_state.pt").exists():
         g = torch.Generator()

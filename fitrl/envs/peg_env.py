@@ -258,12 +258,17 @@ class PegInHoleEnv(EnvBase):
         pose = self.sim.peg_pose()
         depth = -pose[:, 2]
         qv = self.sim.qvel
-        fault = err | ~np.all(np.isfinite(self.sim.qpos), axis=1) | ~np.all(np.isfinite(qv), axis=1)
-        fault |= np.linalg.norm(np.nan_to_num(qv[:, :3], nan=1e9), axis=1) > ep.fault_speed
-        fault |= np.nan_to_num(np.abs(pose[:, 0:2]).max(axis=1), nan=1e9) > 3e-3
-        fault |= np.nan_to_num(pose[:, 2], nan=1e9) > 5e-3
+        reasons = {
+            "mujoco warning": err,
+            "non-finite state": ~np.all(np.isfinite(self.sim.qpos), axis=1) | ~np.all(np.isfinite(qv), axis=1),
+            f"speed > {ep.fault_speed} m/s": np.linalg.norm(np.nan_to_num(qv[:, :3], nan=1e9), axis=1) > ep.fault_speed,
+            "peg left the cell": (np.nan_to_num(np.abs(pose[:, 0:2]).max(axis=1), nan=1e9) > 3e-3)
+            | (np.nan_to_num(pose[:, 2], nan=1e9) > 5e-3),
+        }
+        fault = np.logical_or.reduce(list(reasons.values()))
         if fault.any():
-            warnings.warn(f"physics fault in env(s) {np.nonzero(fault)[0].tolist()}: episode ended with physics_fault", RuntimeWarning)
+            why = "; ".join(f"{k}: {np.nonzero(v)[0].tolist()}" for k, v in reasons.items() if v.any())
+            warnings.warn(f"physics fault ({why}): those episodes end with physics_fault", RuntimeWarning)
         success = (depth >= ep.success_depth) & ~fault
         raw = self._measured_wrench()
         wrench_c = self._compensated(raw)

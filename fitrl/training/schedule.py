@@ -8,10 +8,10 @@ over the buffer counts) for the next episode's task and queues it on the base en
 paper's one-robot schedule — one episode at a time, task picked by Eq. 18 — needs no custom rollout
 loop. (TorchRL filters reset inputs out of auto-resets, so a reset-time hook is the clean place.)
 
-:class:`CollectionPolicy` is the actor, except for the first ``warmup_frames`` frames where it is the
-k̂ policy: ``a = clip(σ ε, −1, 1)`` with ``a = 0`` mapping to the constant FVFC-CP gains (Eq. 14), so
-the buffers start with sensible episodes (LEARNING.md). It writes only ``"action"`` either way, so the
-collected batches keep one layout across the switch.
+:class:`CollectionPolicy` is the actor, except while ``warming_up`` (set by the training loop) where
+it is the k̂ policy: ``a = clip(σ ε, −1, 1)`` with ``a = 0`` mapping to the constant FVFC-CP gains
+(Eq. 14), so the buffers start with sensible episodes (LEARNING.md). It writes only ``"action"``
+either way, so the collected batches keep one layout across the switch.
 
 Both are written by hand (TorchRL has no reset-time task scheduler; its ``init_random_frames`` draws
 uniform actions from the spec, which here would be a random gain schedule).
@@ -74,32 +74,26 @@ class TaskSchedule(Transform):
 
 
 class CollectionPolicy(TensorDictModuleBase):
-    """The stochastic actor, after ``warmup_frames`` frames of the k̂ policy (see module doc).
+    """The stochastic actor, or the k̂ policy while :attr:`warming_up` (see module doc).
 
     Args:
         actor: e.g. :func:`fitrl.networks.make_actor` (sampled; the collector sets RANDOM exploration).
         action_dim: size of ``"action"``.
-        warmup_frames: frames (transitions, all env slots counted) of the k̂ policy.
         noise_std: σ of the warm-up noise around ``a = 0``.
         generator: RNG of the warm-up noise.
-        frames_seen: frames already collected (a resumed run passes its step count).
+        warming_up: start in warm-up (the loop switches it off).
     """
 
-    def __init__(self, actor, action_dim: int, warmup_frames: int = 0, noise_std: float = 0.1,
-                 generator: torch.Generator | None = None, frames_seen: int = 0) -> None:
+    def __init__(self, actor, action_dim: int, noise_std: float = 0.1, generator: torch.Generator | None = None,
+                 warming_up: bool = True) -> None:
         super().__init__()
         self.actor = actor
         self.in_keys = list(actor.in_keys)
         self.out_keys = ["action"]
         self.action_dim = action_dim
-        self.warmup_frames = int(warmup_frames)
         self.noise_std = float(noise_std)
         self.generator = generator
-        self.frames_seen = int(frames_seen)
-
-    @property
-    def warming_up(self) -> bool:
-        return self.frames_seen < self.warmup_frames
+        self.warming_up = bool(warming_up)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         if self.warming_up:
@@ -108,5 +102,4 @@ class CollectionPolicy(TensorDictModuleBase):
         else:
             action = self.actor(tensordict.select(*self.in_keys)).get("action")
         tensordict.set("action", action.detach())
-        self.frames_seen += tensordict.batch_size.numel()
         return tensordict

@@ -53,6 +53,7 @@ class SACUpdater:
         self.opt_actor = torch.optim.Adam(self.actor_params, lr=lr_actor)
         self.opt_critic = torch.optim.Adam(self.critic_params, lr=lr_critic)
         self.opt_alpha = torch.optim.Adam([loss.log_alpha], lr=lr_alpha)
+        self._lrs = (lr_actor, lr_critic, lr_alpha)
         self.target_updater = SoftUpdate(loss, tau=tau)
         self.use_pcgrad = bool(pcgrad) and self.num_tasks > 1
         self.pcgrad_reduction = pcgrad_reduction
@@ -110,8 +111,11 @@ class SACUpdater:
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.opt_actor.load_state_dict(state["opt_actor"])
-        self.opt_critic.load_state_dict(state["opt_critic"])
-        self.opt_alpha.load_state_dict(state["opt_alpha"])
+        """Restore :meth:`state_dict`; the learning rates stay this updater's (a resumed config wins)."""
+        for opt, name, lr in zip((self.opt_actor, self.opt_critic, self.opt_alpha),
+                                 ("opt_actor", "opt_critic", "opt_alpha"), self._lrs):
+            opt.load_state_dict(state[name])
+            for group in opt.param_groups:
+                group["lr"] = lr
         self.generator.set_state(state["pcgrad_rng"])
         self.updates = int(state["updates"])

@@ -1,0 +1,43 @@
+# fitrl run: the whole method end to end (make run). Other files in configs/run/ are merged over
+# this one, and key=value overrides over both; an unknown key is an error.
+name: default            # folder runs_dir/<name>; a restart with the same name resumes
+runs_dir: runs
+seed: 0
+
+physics:
+  fits_mm: [0.005, 0.02, 0.04, -0.005, -0.01, -0.02, -0.03, -0.04]
+
+train:                   # the FVFC-MTRL teacher: configs/<config>.yaml + overrides (fitrl train)
+  config: default
+  overrides: []
+
+baselines:               # learned baselines (DR gets the MTRL env-step budget unless overridden)
+  dr:
+    enabled: true
+    overrides: []
+  mdrl:                  # paired as in the paper: T1 policy for interference, T4 for clearance
+    enabled: true
+    tasks: [T1, T4]
+    overrides: [total_steps=20000]
+  strl:                  # FVFC-STRL, one policy per subtask (off by default: 4 more runs)
+    enabled: false
+    tasks: [T1, T2, T3, T4]
+    overrides: []
+
+distill:                 # multi-teacher policy distillation (fitrl distill)
+  epochs: 60
+  batch_size: 512
+  lr: 1.0e-3
+  patience: 8
+  dagger_rounds: 1
+  dagger_episodes: 25
+  max_samples: null
+
+evaluate:                # paper protocol: 50 trials per cell, same seeded episodes for every method
+  trials: 50
+  seed: 12345            # a seed set that training's model selection never saw
+  vision: analytic
+  variation: realistic
+  groups: true
+  sweep_points: 11
+  sweep_trials: 30

@@ -1,0 +1,21 @@
+# Every stage on small numbers (<= 5 min on 2 cores): checks that every artefact is produced, not
+# that the policy is good.
+name: quick
+train:
+  config: quick
+  overrides: [total_steps=1500, warmup_steps=500, eval.interval=0, eval.trials=2, checkpoint.interval=1000]
+baselines:
+  dr:
+    overrides: [eval.trials=2]
+  mdrl:
+    tasks: [T1, T4]
+    overrides: [total_steps=600, warmup_steps=300, eval.interval=0, eval.trials=2, buffer.capacity_per_task=2000]
+distill:
+  epochs: 3
+  patience: 2
+  dagger_rounds: 1
+  dagger_episodes: 2
+evaluate:
+  trials: 3
+  sweep_points: 3
+  sweep_trials: 2

@@ -1,0 +1,27 @@
+# CI config: a few hundred steps in seconds (tests/test_train.py). Exercises MTSAC with PCGrad,
+# parallel collection, warm-up, evaluation, checkpoints; no wandb.
+tasks: [T1, T2]
+total_steps: 240
+warmup_steps: 40
+utd: 0.25
+env:
+  vision: ground_truth
+  variation: none
+network:
+  preset: tiny
+buffer:
+  capacity_per_task: 1000
+collection:
+  mode: parallel
+  num_envs: 4
+  frames_per_env: 4
+eval:
+  interval: 120
+  trials: 1
+  max_envs: 8
+checkpoint:
+  interval: 120
+logger:
+  wandb: false
+  log_interval: 5
+  progress: false

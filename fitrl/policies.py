@@ -1,0 +1,211 @@
+"""Trained actors on disk: ``runs/<name>/actor.pt`` (+ ``actor_best.pt``) and ``actor_meta.json``.
+
+``actor*.pt`` is the actor's ``state_dict`` (load with ``weights_only=True``); ``actor_meta.json`` says
+how to rebuild the actor and the env it acts in::
+
+    {"format": 1, "fitrl_version", "algo", "method", "obs_shape": [m, D], "action_dim",
+     "network": {make_actor kwargs}, "task_encoding": bool, "num_tasks",
+     "train_tasks": [names], "eval_tasks": [names], "fit": {"range_mm", "n_subtasks"},
+     "controller": {"mode", "k_hat": [10], "action_map", "residual_fraction"},
+     "env": {"vision", "variation", "variation_overrides", "frames"},
+     "weights": {"final": {"file", "step"}, "best": {"file", "step", "mean_success"}},
+     "buffers": "buffers/step_…" (saved replay buffers, for distillation), "run_dir"}
+
+Example:
+    >>> actor, meta = load_actor("runs/my-run")                       # doctest: +SKIP
+    >>> env = make_policy_env(meta, num_envs=4, seed=0)               # doctest: +SKIP
+    >>> td = actor_policy(actor, meta)(env.reset())                   # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import torch
+from tensordict import TensorDictBase
+from torchrl.envs import ExplorationType, set_exploration_type
+
+import fitrl
+
+__all__ = [
+    "META_FILE",
+    "actor_policy",
+    "controller_from_meta",
+    "load_actor",
+    "make_policy_env",
+    "policy_loader",
+    "policy_tasks",
+    "read_meta",
+    "run_buffers",
+    "save_actor",
+    "write_json_atomic",
+]
+
+META_FILE = "actor_meta.json"
+WEIGHT_FILES = {"final": "actor.pt", "best": "actor_best.pt"}
+_FORMAT = 1
+
+
+def write_json_atomic(path: str | os.PathLike, obj: Any) -> None:
+    """Write JSON through a temporary file and ``os.replace`` (a kill never leaves half a file)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(obj, indent=1))
+    os.replace(tmp, path)
+
+
+def save_actor(run_dir: str | os.PathLike, actor: torch.nn.Module, meta: dict, which: str = "final",
+               **info: Any) -> Path:
+    """Write ``actor.pt`` (``which="final"``) or ``actor_best.pt`` and update ``actor_meta.json``.
+
+    ``info`` (e.g. ``step=…``, ``mean_success=…``) is recorded under ``meta["weights"][which]``.
+    """
+    if which not in WEIGHT_FILES:
+        raise ValueError(f"which={which!r}: expected one of {sorted(WEIGHT_FILES)}")
+    run_dir = Path(run_dir)
+    f = run_dir / WEIGHT_FILES[which]
+    tmp = f.with_name(f.name + ".tmp")
+    torch.save({k: v.detach().clone() for k, v in actor.state_dict().items()}, tmp)
+    os.replace(tmp, f)
+    meta_file = run_dir / META_FILE
+    cur = json.loads(meta_file.read_text()) if meta_file.exists() else dict(meta)
+    cur.update({k: v for k, v in meta.items() if k != "weights"})
+    cur.setdefault("weights", {})[which] = {"file": f.name, **info}
+    write_json_atomic(meta_file, cur)
+    return f
+
+
+def read_meta(run_dir: str | os.PathLike) -> dict:
+    f = Path(run_dir) / META_FILE
+    if not f.exists():
+        raise FileNotFoundError(f"{f} not found: {run_dir} holds no trained actor (run `fitrl train` to the end)")
+    meta = json.loads(f.read_text())
+    if meta.get("format") != _FORMAT:
+        raise ValueError(f"{f}: actor format {meta.get('format')!r}, this fitrl reads {_FORMAT}")
+    return meta
+
+
+def build_actor(meta: dict):
+    """A fresh actor with the architecture ``meta`` describes (random weights)."""
+    from fitrl.networks import make_actor
+
+    net = dict(meta["network"])
+    if "mlp_hidden" in net:
+        net["mlp_hidden"] = tuple(net["mlp_hidden"])
+    return make_actor(tuple(meta["obs_shape"]), int(meta["action_dim"]), **net)
+
+
+def load_actor(run_dir: str | os.PathLike, which: str = "final"):
+    """Rebuild the actor saved by ``fitrl train`` in ``run_dir``: returns ``(actor, meta)``.
+
+    ``which``: ``"final"`` (``actor.pt``, the end of training) or ``"best"`` (``actor_best.pt``, the
+    best mean evaluation success during training). Raises on a version or format mismatch.
+    """
+    meta = read_meta(run_dir)
+    if which not in WEIGHT_FILES:
+        raise ValueError(f"which={which!r}: expected one of {sorted(WEIGHT_FILES)}")
+    if meta.get("fitrl_version") != fitrl.__version__:
+        raise ValueError(f"{run_dir}: actor written by fitrl {meta.get('fitrl_version')}, this is fitrl "
+                         f"{fitrl.__version__}")
+    f = Path(run_dir) / WEIGHT_FILES[which]
+    if not f.exists():
+        raise FileNotFoundError(f"{f} not found (which={which!r})")
+    actor = build_actor(meta)
+    actor.load_state_dict(torch.load(f, weights_only=True, map_location="cpu"))
+    actor.eval()
+    return actor, meta
+
+
+def actor_policy(actor, meta: dict | None = None) -> Callable[[TensorDictBase], TensorDictBase]:
+    """A deterministic policy ``td -> td`` (writes ``"action"``, the tanh of the Gaussian mode).
+
+    Usable as a policy for :func:`fitrl.evaluation.run_episodes` / ``evaluate_tasks``.
+    """
+    obs_shape = tuple(meta["obs_shape"]) if meta else None
+
+    def policy(td: TensorDictBase) -> TensorDictBase:
+        obs = td.get("observation")
+        if obs_shape is not None and tuple(obs.shape[-2:]) != obs_shape:
+            raise ValueError(f"observation shape {tuple(obs.shape[-2:])} does not match the actor's "
+                             f"{obs_shape} (task encoding / frames / task set differ?)")
+        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+            out = actor(td.select(*actor.in_keys))
+        td.set("action", out.get("action"))
+        return td
+
+    return policy
+
+
+def policy_tasks(meta: dict, which: str = "eval"):
+    """The :class:`~fitrl.envs.Task` list the actor was trained (``"train"``) or evaluated on."""
+    from fitrl.envs.tasks import FitRange, decompose_fit_range
+
+    lo, hi = meta["fit"]["range_mm"]
+    subtasks = {t.name: t for t in decompose_fit_range(FitRange(lo * 1e-3, hi * 1e-3), int(meta["fit"]["n_subtasks"]))}
+    names = meta["eval_tasks" if which == "eval" else "train_tasks"]
+    if which == "train" and meta["algo"] == "dr":
+        from dataclasses import replace
+
+        whole = decompose_fit_range(FitRange(lo * 1e-3, hi * 1e-3), 1)[0]
+        return [replace(whole, name=names[0])]
+    return [subtasks[n] for n in names]
+
+
+def controller_from_meta(meta: dict):
+    """The :class:`~fitrl.transforms.controller.FVFCController` the actor was trained with."""
+    from fitrl.envs.config import SimConfig
+    from fitrl.transforms.controller import FVFCController
+
+    c, sim = meta["controller"], SimConfig()
+    return FVFCController(mode=c["mode"], k_hat=torch.tensor(c["k_hat"], dtype=torch.float32),
+                          action_map=c["action_map"], residual_fraction=float(c["residual_fraction"]),
+                          m_per_px=1e-3 / sim.camera.scale_px_per_mm, peg_height=sim.geometry.peg_height)
+
+
+def make_policy_env(meta: dict, tasks: Sequence | None = None, num_envs: int = 1, *, seed: int | None = None,
+                    vision: str | None = None, variation=None, **kwargs):
+    """The agent env the actor expects (controller, frames, task encoding of ``meta``).
+
+    ``tasks`` defaults to the evaluation tasks; for a multi-task actor it must be the training task
+    list (the one-hot indexes it). ``vision``/``variation`` default to the training ones.
+    """
+    from fitrl.agent_env import make_agent_env
+
+    if tasks is None:
+        tasks = policy_tasks(meta, "eval")
+    if meta["task_encoding"] and [t.name for t in tasks] != list(meta["train_tasks"]):
+        raise ValueError(f"a multi-task actor needs its training task list {meta['train_tasks']} (the one-hot "
+                         f"indexes it), got {[t.name for t in tasks]}")
+    if variation is None:
+        from fitrl.config import make_variation
+
+        variation = make_variation(meta["env"]["variation"], meta["env"].get("variation_overrides") or {})
+    return make_agent_env(list(tasks), num_envs, controller=controller_from_meta(meta),
+                          vision=vision or meta["env"]["vision"], variation=variation,
+                          frames=int(meta["env"]["frames"]), task_encoding=bool(meta["task_encoding"]),
+                          seed=seed, **kwargs)
+
+
+def run_buffers(run_dir: str | os.PathLike) -> Path:
+    """The replay buffers a finished run saved (``fitrl.collectors.load_task_buffers`` reads them)."""
+    meta = read_meta(run_dir)
+    if "buffers" not in meta:
+        raise FileNotFoundError(f"{run_dir}: training did not finish; no final buffers recorded")
+    return Path(run_dir) / meta["buffers"]
+
+
+def policy_loader(run_dir: str | os.PathLike, which: str = "best"):
+    """``(spec, env) -> policy`` for :func:`fitrl.evaluate_cmd.evaluate_method`'s ``policy_loader``."""
+    actor, meta = load_actor(run_dir, which)
+    pol = actor_policy(actor, meta)
+
+    def loader(spec, env):
+        shape = tuple(env.observation_spec["observation"].shape[-2:])
+        if shape != tuple(meta["obs_shape"]):
+            raise ValueError(f"{run_dir}: actor expects observations {tuple(meta['obs_shape'])}, env gives {shape}")
+        return pol
+
+    return loader

@@ -1,0 +1,64 @@
+"""``fitrl train``: train MTSAC / STRL / DR / MDRL from a config (see ``configs/default.yaml``).
+
+Examples::
+
+    fitrl train                                   # configs/default.yaml
+    fitrl train --config quick                    # configs/quick.yaml merged over default.yaml
+    fitrl train algo=sac task=T1 total_steps=2000 # key=value overrides (unknown key: error)
+    fitrl train --resume runs/NAME                # continue after a kill (from checkpoints/last.pt)
+    fitrl train --resume runs/NAME total_steps=200000   # run-control keys may change on resume
+
+Prints the run folder (stderr) while training and a JSON summary (stdout) at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+__all__ = ["add_parser", "run_train"]
+
+
+def run_train(overrides=(), config: str | None = None, resume: str | None = None, run_dir: str | None = None,
+              allow_config_change: bool = False, echo=print) -> dict:
+    """Library entry point of ``fitrl train`` (same arguments as the CLI); returns the summary."""
+    from fitrl.config import ConfigError, load_config
+    from fitrl.training.loop import new_run, resume_run, train
+
+    if resume is not None:
+        if config is not None or run_dir is not None:
+            raise ConfigError("--resume takes the config from the run folder: drop --config / --run-dir")
+        cfg, state = resume_run(resume, list(overrides), allow_config_change)
+        if overrides:  # validated above: persist the new run-control values (or allowed changes)
+            tmp = Path(resume) / "config.yaml.tmp"
+            tmp.write_text(OmegaConf.to_yaml(cfg))
+            os.replace(tmp, Path(resume) / "config.yaml")
+        return train(cfg, resume, state, echo=echo)
+    cfg = load_config(config, list(overrides))
+    path = new_run(cfg, run_dir, config_name=Path(config).stem if config else None)
+    return train(cfg, path, echo=echo)
+
+
+def _run(args: argparse.Namespace) -> int:
+    summary = run_train(args.overrides, config=args.config, resume=args.resume, run_dir=args.run_dir,
+                        allow_config_change=args.allow_config_change,
+                        echo=lambda msg: print(msg, file=sys.stderr, flush=True))
+    print(json.dumps(summary, indent=1, default=str))
+    return 0
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("train", help="train a policy (mtsac | sac | dr | mdrl) from a config",
+                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("overrides", nargs="*", metavar="key=value", help="config overrides (OmegaConf dotlist)")
+    p.add_argument("--config", default=None, help="configs/NAME.yaml (or a path) merged over configs/default.yaml")
+    p.add_argument("--resume", default=None, metavar="RUN_DIR", help="continue the run in RUN_DIR")
+    p.add_argument("--run-dir", default=None, help="run folder (default: runs_dir/name)")
+    p.add_argument("--allow-config-change", action="store_true",
+                   help="resume even if the config differs from the checkpoint's (beyond run-control keys)")
+    p.set_defaults(func=_run)
