@@ -8,9 +8,9 @@ algo: mtsac            # mtsac | sac (STRL, one policy per task) | dr (domain ra
 tasks: [T1, T2, T3, T4]  # task set of mtsac; the evaluation set of dr
 task: T1               # the single training task of sac / mdrl
 seed: 0
-total_steps: 100000    # (run control) collected env transitions
+total_steps: 40000     # (run control) collected env transitions (fits make run's 60-minute budget)
 warmup_steps: 2000     # first transitions collected with the k-hat policy (a = 0 + noise), no updates
-utd: 1.0               # updates per collected transition (paper: 1)
+utd: 0.5               # updates per collected transition (paper: 1; configs/paper.yaml)
 threads: 2             # (run control) torch.set_num_threads
 
 fit:                   # METHOD.md §1 (mm)
@@ -58,8 +58,8 @@ selector:
 
 collection:
   mode: parallel       # sequential (one robot, one episode at a time) | parallel (N envs)
-  num_envs: 4          # parallel: N slots, round-robin over the training tasks
-  frames_per_env: 1    # parallel: k, frames_per_batch = N * k
+  num_envs: 8          # parallel: N slots, round-robin over the training tasks
+  frames_per_env: 2    # parallel: k, frames_per_batch = N * k
   parallel_tasks: round_robin  # parallel: round_robin (fixed slots) | selector (re-pick at reset)
   warmup_noise: 0.1    # std of the Gaussian action noise around a = 0 (k-hat) during warm-up
 

@@ -4,6 +4,7 @@ tasks: [T1, T2]
 total_steps: 240
 warmup_steps: 40
 utd: 0.25
+threads: 1            # a tiny net gains nothing from 2 threads; 1 avoids OpenMP spin on a busy machine
 env:
   vision: ground_truth
   variation: none

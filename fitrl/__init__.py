@@ -5,4 +5,10 @@ batch precision assembly task with uncertain fit types and fit amounts") over a 
 simulator. See ``README.md`` and ``../shared/METHOD.md`` for the equations.
 """
 
+import os as _os
+
+# OpenMP threads that busy-wait make a 2-thread update 20-130x slower whenever another process shares
+# the cores (measured: 1456 ms vs 167 ms per update with PASSIVE, under load). Must precede torch.
+_os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 __version__ = "0.1.0"

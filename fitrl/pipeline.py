@@ -67,8 +67,8 @@ class StageLog:
     def done(self, stage: str) -> bool:
         return bool(self.data.get(stage, {}).get("done"))
 
-    def finish(self, stage: str, seconds: float, **info) -> None:
-        self.data[stage] = {"done": True, "seconds": round(seconds, 1), **info}
+    def finish(self, stage: str, seconds: float, peak_rss_mib: float, info: dict) -> None:
+        self.data[stage] = {"done": True, "seconds": round(seconds, 1), "peak_rss_mib": peak_rss_mib, "info": info}
         write_json_atomic(self.file, self.data)
 
 
@@ -109,11 +109,11 @@ def stage_physics(root: Path, cfg: DictConfig, echo) -> dict:
 
 def stage_train(root: Path, cfg: DictConfig, echo) -> dict:
     s = _train_or_resume(root / "mtrl", cfg.train.config, list(cfg.train.overrides) + [f"seed={cfg.seed}"], echo)
-    return {"env_steps": s.get("step"), "final_eval": s.get("final_eval", {}).get("mean_success")}
+    return {"env_steps": s.get("steps"), "final_eval": s.get("final_eval", {}).get("mean_success")}
 
 
 def _mtrl_steps(root: Path) -> int:
-    return int(json.loads((root / "mtrl" / "summary.json").read_text())["step"])
+    return int(json.loads((root / "mtrl" / "summary.json").read_text())["steps"])
 
 
 def stage_baselines(root: Path, cfg: DictConfig, echo) -> dict:
@@ -192,7 +192,7 @@ def run_pipeline(name: str = "default", overrides=(), echo=print) -> dict:
             continue
         t0 = time.time()
         info = STAGE_FUNCS[stage](root, cfg, lambda m: tqdm.write(str(m), file=sys.stderr))
-        log.finish(stage, time.time() - t0, peak_rss_mib=_peak_rss_mib(), **(info or {}))
+        log.finish(stage, time.time() - t0, _peak_rss_mib(), info or {})
     return {"root": str(root), "stages": log.data}
 
 

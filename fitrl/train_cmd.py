@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import sys
 from pathlib import Path
@@ -45,6 +46,7 @@ def run_train(overrides=(), config: str | None = None, resume: str | None = None
 
 
 def _run(args: argparse.Namespace) -> int:
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines go to stdout, the JSON's place
     summary = run_train(args.overrides, config=args.config, resume=args.resume, run_dir=args.run_dir,
                         allow_config_change=args.allow_config_change,
                         echo=lambda msg: print(msg, file=sys.stderr, flush=True))

@@ -1,6 +1,7 @@
 import os
 
 os.environ.setdefault("WANDB_MODE", "offline")
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # as fitrl/__init__.py, but before torch is imported here
 # torchrl's "no target network updater" warning, raised on every loss call of a bare loss module,
 # costs seconds per call under pytest's warning capture
 os.environ.setdefault("RL_WARNINGS", "False")

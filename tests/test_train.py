@@ -148,3 +148,16 @@ def test_bad_runs_and_resumes(tiny_run, tmp_path, monkeypatch):
 def test_cli_reports_bad_input(tmp_path, capsys):
     assert cli_main(["train", "--config", "tiny", "--run-dir", str(tmp_path / "x"), "nope=1"]) == 2
     assert "unknown config key 'nope'" in capsys.readouterr().err
+
+
+def test_buffers_with_an_empty_task_round_trip(tmp_path):
+    """A checkpoint taken before every task has data (sequential warm-up) saves and reloads."""
+    from tensordict import TensorDict
+
+    from fitrl.collectors import buffer_counts, extend_by_task, load_task_buffers, make_task_buffers, save_task_buffers
+
+    rbs = make_task_buffers(3, 10, 2, storage="memmap", scratch_dir=tmp_path / "live", seed=0)
+    extend_by_task(rbs, TensorDict({"observation": torch.randn(4, 5, 3), "task_id": torch.tensor([0, 0, 2, 0])}, [4]))
+    save_task_buffers(rbs, tmp_path / "saved")
+    back = load_task_buffers(tmp_path / "saved", scratch_dir=tmp_path / "live2")
+    assert buffer_counts(back) == [3, 0, 1]

@@ -14,7 +14,7 @@ train:                   # the FVFC-MTRL teacher: configs/<config>.yaml + overri
 baselines:               # learned baselines (DR gets the MTRL env-step budget unless overridden)
   dr:
     enabled: true
-    overrides: []
+    overrides: [network.batch_per_task=256]   # one task: the same 256 samples per update as MTRL's 4 x 64
   mdrl:                  # paired as in the paper: T1 policy for interference, T4 for clearance
     enabled: true
     tasks: [T1, T4]
