@@ -8,7 +8,7 @@ algo: mtsac            # mtsac | sac (STRL, one policy per task) | dr (domain ra
 tasks: [T1, T2, T3, T4]  # task set of mtsac; the evaluation set of dr
 task: T1               # the single training task of sac / mdrl
 seed: 0
-total_steps: 40000     # (run control) collected env transitions (fits make run's 60-minute budget)
+total_steps: 20000     # (run control) collected env transitions (sized for make run's 60-minute budget)
 warmup_steps: 2000     # first transitions collected with the k-hat policy (a = 0 + noise), no updates
 utd: 0.5               # updates per collected transition (paper: 1; configs/paper.yaml)
 threads: 2             # (run control) torch.set_num_threads

@@ -14,11 +14,12 @@ train:                   # the FVFC-MTRL teacher: configs/<config>.yaml + overri
 baselines:               # learned baselines (DR gets the MTRL env-step budget unless overridden)
   dr:
     enabled: true
-    overrides: [network.batch_per_task=256]   # one task: the same 256 samples per update as MTRL's 4 x 64
+    # one task: the same 256 samples per update as MTRL's 4 x 64, half the updates (time budget)
+    overrides: [network.batch_per_task=256, utd=0.25]
   mdrl:                  # paired as in the paper: T1 policy for interference, T4 for clearance
     enabled: true
     tasks: [T1, T4]
-    overrides: [total_steps=20000]
+    overrides: [total_steps=10000, utd=0.25]
   strl:                  # FVFC-STRL, one policy per subtask (off by default: 4 more runs)
     enabled: false
     tasks: [T1, T2, T3, T4]
