@@ -95,8 +95,8 @@ def _curves(root: Path) -> dict[str, list[tuple[np.ndarray, np.ndarray]]]:
         name = f.parent.parent.name.split(".stale")[0]
         if ".stale" in f.parent.parent.name:
             continue
-        label = {"mtrl": "fvfc-mtrl", "dr": "dr"}.get(name, "mdrl" if name.startswith("mdrl") else
-                                                    "fvfc-strl" if name.startswith("strl") else name)
+        # seeds of one method share a label (min–max band); single-task runs keep their task
+        label = {"mtrl": "fvfc-mtrl", "dr": "dr"}.get(name, name.split("-s")[0])
         rows = [json.loads(x) for x in f.read_text().splitlines() if x.strip()]
         if rows:
             out.setdefault(label, []).append((np.array([r["step"] for r in rows]),
@@ -113,7 +113,10 @@ def fig7(root: Path, out: Path) -> Path | None:
         n = min(len(s) for s, _ in runs)
         steps = runs[0][0][:n]
         vals = np.stack([v[:n] for _, v in runs])
-        ax.plot(steps, vals.mean(0), color=COLOR.get(label), label=f"{LABEL.get(label, label)} ({len(runs)} run(s))")
+        base = "mdrl" if label.startswith("mdrl") else "fvfc-strl" if label.startswith("strl") else label
+        name = LABEL.get(label, LABEL.get(base, label) + label[len(base.split("-")[0]):])
+        ax.plot(steps, vals.mean(0), marker="o", ms=3, color=COLOR.get(base), label=f"{name} ({len(runs)} seed(s))",
+                ls="--" if label.endswith("T4") else "-")
         if len(runs) > 1:
             ax.fill_between(steps, vals.min(0), vals.max(0), color=COLOR.get(label), alpha=0.2)
     ax.set_xlabel("env steps")
