@@ -166,7 +166,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser("vision-check", help="rendered vs analytic vision features at random peg poses")
     p.add_argument("--poses", type=int, default=40, help="number of random peg poses")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", default=None, help="folder for the annotated image pairs (above / occluded)")
+    p.add_argument("--out", default="outputs/vision-check", help="folder for the annotated image pairs (above / occluded)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=_cmd)
     return p
