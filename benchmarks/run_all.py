@@ -27,7 +27,9 @@ def main() -> None:
             **{f"fitrl_vs_mujoco_batch_N{n}": r["ratio_fitrl_vs_batch"] for n, r in env["control_steps_per_s"].items()},
             **{f"fitrl_vs_parallel_env_N{n}": r["ratio_fitrl_vs_parallel_env"]
                for n, r in env["control_steps_per_s"].items()},
-            **{f"mtsac_pcgrad_vs_sacloss_{p}": v["ratio_mtsac_pcgrad_vs_sac"] for p, v in learner.items()},
+            # > 1: MTSAC + PCGrad does more updates per second than TorchRL's SACLoss on the same nets/batch
+            **{f"mtsac_pcgrad_updates_per_s_over_sacloss_{p}": round(v["mtsac"]["updates_per_s"] / v["sac"]["updates_per_s"], 3)
+               for p, v in learner.items()},
         },
     }
     print(json.dumps(summary, indent=2))

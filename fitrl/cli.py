@@ -47,6 +47,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    import logging
+
+    logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines go to stdout, where results go
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
