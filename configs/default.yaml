@@ -11,7 +11,7 @@ seed: 0
 total_steps: 20000     # (run control) collected env transitions (sized for make run's 60-minute budget)
 warmup_steps: 2000     # first transitions collected with the k-hat policy (a = 0 + noise), no updates
 utd: 0.5               # updates per collected transition (paper: 1; configs/paper.yaml)
-threads: 2             # (run control) torch.set_num_threads
+threads: 1             # (run control) torch.set_num_threads; 1 measured fastest in the loop (39 ms/update vs 132 ms with 2 + OMP PASSIVE, 37 ms with 2 + ACTIVE on an idle machine, far worse ACTIVE under load)
 
 fit:                   # METHOD.md §1 (mm)
   range_mm: [-0.04, 0.04]

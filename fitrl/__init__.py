@@ -9,6 +9,8 @@ import os as _os
 
 # OpenMP threads that busy-wait make a 2-thread update 20-130x slower whenever another process shares
 # the cores (measured: 1456 ms vs 167 ms per update with PASSIVE, under load). Must precede torch.
+# (On an idle machine PASSIVE costs a 2-thread update 132 vs 37 ms, hence `threads: 1` by default,
+# 39 ms, which does not depend on the wait policy.)
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 __version__ = "0.1.0"
