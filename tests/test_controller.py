@@ -6,7 +6,6 @@ import mujoco
 import numpy as np
 import pytest
 import torch
-from tensordict import TensorDict
 
 from fitrl.agent_env import make_agent_env
 from fitrl.envs import Task

@@ -2,7 +2,7 @@
 error model of the transform, specs, and the rendered path against the analytic one."""
 
 import json
-from dataclasses import replace
+
 from types import SimpleNamespace
 
 import numpy as np

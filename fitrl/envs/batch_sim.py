@@ -108,7 +108,7 @@ class BatchSim:
 
     def set_physical(self, i: int, friction: float | None = None, stiffness_scale: np.ndarray | None = None) -> None:
         """Per-episode physical parameters of slot ``i`` (realistic variation)."""
-        m, cell = self.models[i], self.slot_cell[i]
+        m = self.models[i]
         if friction is not None:
             m.geom_friction[:, 0] = friction
         if stiffness_scale is not None:

@@ -122,6 +122,11 @@ class PegInHoleEnv(EnvBase):
         self.episode_seed = np.zeros(n, dtype=np.int64)
         self.episode_variation: list[EpisodeVariation] = [EpisodeVariation.nominal() for _ in range(n)]
         self._pending = np.zeros((n, 6))  # commands delayed by control latency
+        # per-slot copies of the episode variation, so the hot step path is vectorised
+        t = self.variation.max_steps + 1
+        self._latency = np.zeros(n, dtype=bool)
+        self._ft_bias, self._ft_drift = np.zeros((n, 6)), np.zeros((n, 6))
+        self._ft_noise, self._robot_err = np.zeros((n, t, 6)), np.zeros((n, t, 6))
         self._rng = np.random.default_rng(seed)
         self._queued_task = np.full(n, -1, dtype=np.int64)
         self._queued_seed = np.full(n, -1, dtype=np.int64)
@@ -224,6 +229,10 @@ class PegInHoleEnv(EnvBase):
             start[2] += self.config.episode.start_gap
             var = sample_variation(self.variation, erng, self.sim.slot_cell[i].polygon.num_sides)
             self.episode_variation[i] = var
+            self._latency[i] = var.latency_steps > 0
+            self._ft_bias[i], self._ft_drift[i] = var.ft_bias, var.ft_drift
+            self._ft_noise[i] = 0.0 if var.ft_noise is None else var.ft_noise
+            self._robot_err[i] = var.grasp_offset + (0.0 if var.robot_errors is None else var.robot_errors)
             self.sim.set_fit(int(i), fit, var.form_error)
             self.sim.set_physical(int(i), friction=var.friction, stiffness_scale=var.cup_stiffness_scale)
             targets[row] = start
@@ -233,7 +242,7 @@ class PegInHoleEnv(EnvBase):
         self.steps[ids] = 0
         self._queued_task[ids], self._queued_seed[ids], self._queued_error[ids] = -1, -1, np.nan
         if len(ids):
-            grasp = np.stack([self.episode_variation[i].robot_error(0) for i in ids])
+            grasp = self._robot_err[ids, 0]
             self.sim.reset(ids, targets + grasp)
         pose = self.sim.peg_pose()
         self.prev_depth[ids] = -pose[ids, 2]
@@ -289,16 +298,16 @@ class PegInHoleEnv(EnvBase):
     def _robot_command(self) -> np.ndarray:
         """Cup-actuator targets: the flange command, delayed by the latency, plus robot
         repeatability/tracking error and the grasp offset of the peg in the cup (unknown to the robot)."""
-        lat = np.array([v.latency_steps for v in self.episode_variation])
-        sent = np.where(lat[:, None] > 0, self._pending, self.cmd)
+        sent = np.where(self._latency[:, None], self._pending, self.cmd)
         self._pending = self.cmd.copy()
-        err = np.stack([v.robot_error(self.steps[i]) for i, v in enumerate(self.episode_variation)])
+        err = self._robot_err[np.arange(self.num_envs), np.minimum(self.steps, self._robot_err.shape[1] - 1)]
         return sent + err
 
     def _measured_wrench(self) -> np.ndarray:
         w = self.sim.sensor_wrench(self.cmd)
-        for i, v in enumerate(self.episode_variation):
-            w[i] = v.sensor_reading(w[i], int(self.steps[i]))
+        k = np.minimum(self.steps, self._ft_noise.shape[1] - 1)
+        w += self._ft_bias + self._ft_drift * (self.steps * self.variation.control_dt)[:, None]
+        w += self._ft_noise[np.arange(self.num_envs), k]
         return w
 
     def _compensated(self, wrench: np.ndarray) -> np.ndarray:

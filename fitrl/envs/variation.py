@@ -141,18 +141,6 @@ class EpisodeVariation:
     def nominal(cls) -> "EpisodeVariation":
         return cls()
 
-    def sensor_reading(self, wrench: np.ndarray, step: int) -> np.ndarray:
-        out = wrench + self.ft_bias + self.ft_drift * (step * self.control_dt)
-        if self.ft_noise is not None:
-            out = out + self.ft_noise[min(step, len(self.ft_noise) - 1)]
-        return out
-
-    def robot_error(self, step: int) -> np.ndarray:
-        base = self.grasp_offset
-        if self.robot_errors is None:
-            return base
-        return base + self.robot_errors[min(step, len(self.robot_errors) - 1)]
-
     def summary(self) -> dict:
         """Scalars for the per-episode log."""
         out = {"friction": self.friction, "latency_steps": self.latency_steps}
