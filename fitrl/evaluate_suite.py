@@ -69,9 +69,8 @@ def run_suite(root: str | Path, cfg, echo: Callable = print) -> dict:
     # E1–E4 (Table 3–5)
     for method, entries in runs.items():
         for label, run_dir, names in entries:
+            # fvfc-mtrl is given the task id: its env must hold its training task list
             tasks = subtasks if names is None or method == "fvfc-mtrl" else [t for t in subtasks if t.name in names]
-            if method == "fvfc-mtrl":  # task id given: evaluate on its training list
-                tasks = subtasks
             cells, _ = cells_for(method, label, run_dir, tasks, int(cfg.trials))
             rows = [c.row() | {"run": str(run_dir) if run_dir else None} for c in cells
                     if names is None or c.task in names]
