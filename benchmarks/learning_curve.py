@@ -19,6 +19,20 @@ Examples::
     python benchmarks/learning_curve.py --config quick --seeds 0
     python benchmarks/learning_curve.py --config default --seeds 0,1,2 --strl total_steps=50000
     python benchmarks/learning_curve.py --runs runs/a runs/b          # analyse existing runs only
+    python benchmarks/learning_curve.py --compare-mtsac runs/m0 runs/m1 --compare-strl runs/s-T*-s0
+
+``--compare-mtsac/--compare-strl`` (paper §4.2, Fig. 7) print instead::
+
+    {"fraction", "final_window", "mtsac": {"runs", "steps_to_fraction": [per seed], "final_mean_reward",
+     "final_success": {T: [...]}}, "strl": {same, "steps_to_fraction_per_task": {T: [...]}},
+     "ratio_mtsac_over_strl", "png"}
+
+Steps there are *total* env transitions over all subtasks: MTSAC's own count, and for STRL the
+number of subtasks times the per-task step (the task runs progress side by side). "Steps to 90 % of
+the final reward" (the paper's efficiency claim: MTSAC needs >= 50 % fewer) is the first evaluation
+at which the mean reward over the subtasks has covered ``fraction`` of the way from its first
+evaluation (step 0 with ``eval.at_start=true``) to its final value (the mean of the last
+``final_window`` evaluations); ``null`` where the final value is not above the first.
 """
 
 from __future__ import annotations
@@ -47,9 +61,139 @@ def steps_to_threshold(steps: list[int], values: list[float], threshold: float) 
     return None
 
 
+def steps_to_fraction(steps: list[int], rewards: list[float], fraction: float = 0.9,
+                      final_window: int = 3) -> int | None:
+    """First step at which ``rewards`` covered ``fraction`` of the way from ``rewards[0]`` to the final
+    value (mean of the last ``final_window`` points); ``None`` if the final value is not above the first.
+
+    >>> steps_to_fraction([0, 10, 20, 30], [-10.0, -1.0, 0.0, 0.0], 0.9, final_window=2)
+    10
+    """
+    if len(rewards) < 2:
+        return None
+    r0, rf = float(rewards[0]), float(np.mean(rewards[-max(1, final_window):]))
+    if rf <= r0:
+        return None
+    target = r0 + fraction * (rf - r0)
+    for st, r in zip(steps, rewards):
+        if r >= target:
+            return int(st)
+    return None  # pragma: no cover - the final window's mean is reached by one of its points
+
+
+def _run_tasks(run_dir: str | Path) -> list[str]:
+    meta = json.loads((Path(run_dir) / "actor_meta.json").read_text())
+    return list(meta["train_tasks"])
+
+
+def mean_reward_curve(run_dirs: list[str], strl: bool) -> tuple[list[int], list[float], dict[str, list[float]],
+                                                                  dict[str, tuple[list[int], list[float]]]]:
+    """Mean reward over the subtasks vs *total* env steps for one seed.
+
+    MTSAC: one run. STRL: one run per subtask, evaluated at its own steps; the curves are interpolated
+    on the first run's grid and the step axis is multiplied by the number of subtasks.
+    Returns (steps, mean reward, final success per task, per-task (steps, success) curves)."""
+    per_task: dict[str, tuple[list[int], list[float], list[float]]] = {}
+    for r in run_dirs:
+        evals = read_curve(r)
+        steps = [e["step"] for e in evals]
+        names = _run_tasks(r) if not strl else [_run_tasks(r)[0]]
+        for name in names:
+            per_task[name] = (steps, [e["tasks"][name]["reward"] for e in evals],
+                              [e["tasks"][name]["success"] for e in evals])
+    names = sorted(per_task)
+    final_success = {t: per_task[t][2][-1] for t in names}
+    curves = {t: (per_task[t][0], per_task[t][2]) for t in names}
+    if not strl:
+        steps = per_task[names[0]][0]
+        return steps, [float(np.mean([per_task[t][1][i] for t in names])) for i in range(len(steps))], \
+            final_success, curves
+    grid = sorted(set.intersection(*[set(per_task[t][0]) for t in names])) or per_task[names[0]][0]
+    mean = [float(np.mean([np.interp(g, per_task[t][0], per_task[t][1]) for t in names])) for g in grid]
+    n = len(names)
+    return [g * n for g in grid], mean, final_success, {t: ([s * n for s in c[0]], c[1]) for t, c in curves.items()}
+
+
+def compare(mtsac_runs: list[str], strl_runs: list[str], fraction: float, final_window: int, png: Path) -> dict:
+    """MTSAC vs STRL (paper Fig. 7): steps to ``fraction`` of the final mean reward, per seed."""
+    def seed_of(r: str) -> int:
+        return int(json.loads((Path(r) / "actor_meta.json").read_text()).get("seed", 0))
+
+    out: dict = {"fraction": fraction, "final_window": final_window}
+    plot_data: dict[str, list[tuple[list[int], list[float]]]] = {}
+    success_curves: dict[str, dict[str, list]] = {}
+    for label, runs, strl in (("mtsac", mtsac_runs, False), ("strl", strl_runs, True)):
+        groups: dict[int, list[str]] = {}
+        for r in runs:
+            groups.setdefault(seed_of(r), []).append(r)
+        res = {"runs": {str(k): v for k, v in sorted(groups.items())}, "steps_to_fraction": [],
+               "final_mean_reward": [], "final_success": {}}
+        if strl:
+            res["steps_to_fraction_per_task"] = {}
+        for seed, rs in sorted(groups.items()):
+            steps, mean, fin, curves = mean_reward_curve(rs, strl)
+            res["steps_to_fraction"].append(steps_to_fraction(steps, mean, fraction, final_window))
+            res["final_mean_reward"].append(float(np.mean(mean[-final_window:])))
+            for t, v in fin.items():
+                res["final_success"].setdefault(t, []).append(v)
+                success_curves.setdefault(label, {}).setdefault(t, []).append(curves[t])
+            if strl:
+                for r in rs:
+                    t = _run_tasks(r)[0]
+                    ev = read_curve(r)
+                    res["steps_to_fraction_per_task"].setdefault(t, []).append(steps_to_fraction(
+                        [e["step"] for e in ev], [e["tasks"][t]["reward"] for e in ev], fraction, final_window))
+            plot_data.setdefault(label, []).append((steps, mean))
+        out[label] = res
+    m = [x for x in out["mtsac"]["steps_to_fraction"] if x is not None]
+    st = [x for x in out["strl"]["steps_to_fraction"] if x is not None]
+    out["ratio_mtsac_over_strl"] = round(float(np.mean(m)) / float(np.mean(st)), 3) if m and st else None
+    plot_compare(plot_data, success_curves, png, fraction)
+    out["png"] = str(png)
+    return out
+
+
+def _band(ax, curves: list[tuple[list[int], list[float]]], label: str, color: str) -> None:
+    grid = sorted({s for steps, _ in curves for s in steps})
+    ys = np.array([np.interp(grid, steps, vals) for steps, vals in curves])
+    ax.plot(grid, ys.mean(0), lw=1.5, color=color, label=f"{label} (n={len(ys)})")
+    if len(ys) > 1:
+        ax.fill_between(grid, ys.min(0), ys.max(0), alpha=0.2, color=color)
+
+
+def plot_compare(rewards: dict, success: dict, path: Path, fraction: float) -> None:
+    """Fig. 7 style: mean reward over the subtasks (mean over seeds, min-max band) and per-task success."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = sorted({t for d in success.values() for t in d})
+    fig, axes = plt.subplots(1, 1 + len(names), figsize=(3.3 * (1 + len(names)), 2.9), squeeze=False)
+    colors = {"mtsac": "tab:blue", "strl": "tab:orange"}
+    labels = {"mtsac": "FVFC-MTRL", "strl": "FVFC-STRL"}
+    for label, curves in rewards.items():
+        _band(axes[0][0], curves, labels[label], colors[label])
+    axes[0][0].set_title("mean reward over subtasks")
+    axes[0][0].set_ylabel("eval reward")
+    axes[0][0].legend(fontsize=7)
+    for ax, t in zip(axes[0][1:], names):
+        for label, d in success.items():
+            if t in d:
+                _band(ax, d[t], labels[label], colors[label])
+        ax.set_title(f"{t} success")
+        ax.set_ylim(-0.02, 1.02)
+    for ax in axes[0]:
+        ax.set_xlabel("total env steps")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
 def run_one(config: str, overrides: list[str], run_dir: Path) -> dict:
     cmd = [sys.executable, "-m", "fitrl.cli", "train", "--config", config, "--run-dir", str(run_dir),
-           "logger.progress=false", *overrides]
+           "logger.progress=false", "eval.at_start=true", *overrides]
     t0 = time.perf_counter()
     out = subprocess.run(cmd, capture_output=True, text=True)
     if out.returncode != 0:
@@ -132,8 +276,19 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--threshold", type=float, default=0.8, help="success rate that counts as learned")
     p.add_argument("--out", default="runs/learning_curve", help="parent folder of the runs and the PNG")
     p.add_argument("--runs", nargs="*", default=None, help="analyse these existing run folders instead")
+    p.add_argument("--compare-mtsac", nargs="*", default=None, help="MTSAC run folders (one per seed)")
+    p.add_argument("--compare-strl", nargs="*", default=None, help="STRL run folders (one per task and seed)")
+    p.add_argument("--fraction", type=float, default=0.9, help="--compare: fraction of the final reward")
+    p.add_argument("--final-window", type=int, default=3, help="--compare: evaluations averaged as final")
     args = p.parse_args(argv)
     out = Path(args.out)
+    if args.compare_mtsac or args.compare_strl:
+        if not (args.compare_mtsac and args.compare_strl):
+            p.error("--compare-mtsac and --compare-strl go together")
+        png = out / f"fig7_mtrl_vs_strl-{time.strftime('%H%M%S')}.png"
+        print(json.dumps(compare(args.compare_mtsac, args.compare_strl, args.fraction, args.final_window, png),
+                         indent=1))
+        return
     runs: list[dict] = []
     if args.runs:
         for r in args.runs:

@@ -65,6 +65,7 @@ collection:
 
 eval:                  # (run control) deterministic evaluation on the training tasks
   interval: 10000      # env steps; 0 = only at the end
+  at_start: false      # also evaluate the untrained actor at step 0 (learning curves)
   trials: 20           # per task
   seed: 1000           # selection seed set (report on another one with `fitrl evaluate`)
   max_envs: 100

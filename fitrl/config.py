@@ -276,6 +276,8 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     _int("eval.trials", e.trials, 0)
     _int("eval.seed", e.seed, 0)
     _int("eval.max_envs", e.max_envs, 1)
+    if not isinstance(e.at_start, bool):
+        raise ConfigError(f"eval.at_start={e.at_start!r}: expected true or false")
     _int("checkpoint.interval", cfg.checkpoint.interval, 0)
     _int("logger.log_interval", cfg.logger.log_interval, 1)
     for k in ("wandb", "progress"):

@@ -106,6 +106,14 @@ def test_sequential_collection_picks_tasks(tmp_path):
     assert not (run / "checkpoints" / "best.pt").exists()  # no evaluation ran
 
 
+def test_eval_at_start_logs_the_untrained_actor(tmp_path):
+    run = tmp_path / "at_start"
+    run_train(["eval.at_start=true", "eval.interval=0", "checkpoint.interval=0", "total_steps=96"],
+              config="tiny", run_dir=str(run), **QUIET)
+    steps = [json.loads(x)["step"] for x in (run / "logs" / "eval.jsonl").read_text().splitlines()]
+    assert steps == [0, 96]
+
+
 @pytest.mark.parametrize("override, match", [
     ("algo=ppo", "algo='ppo'"),
     ("tasks=[T1,T9]", "unknown task"),

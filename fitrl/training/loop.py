@@ -322,6 +322,8 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
     last_res = None
     try:
         it = iter(collector)
+        if bool(cfg.eval.at_start) and step == 0 and int(cfg.eval.trials) > 0:
+            last_res = evaluate()
         while step < total:
             t0 = time.perf_counter()
             data = next(it).reshape(-1)

@@ -1,0 +1,49 @@
+"""benchmarks/learning_curve.py: the MTSAC-vs-STRL efficiency measure (paper §4.2, Fig. 7) on synthetic runs."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+spec = importlib.util.spec_from_file_location("learning_curve", ROOT / "benchmarks" / "learning_curve.py")
+lc = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(lc)
+
+
+def fake_run(path: Path, tasks: list[str], algo: str, seed: int, steps: list[int], rewards: dict[str, list[float]]):
+    (path / "logs").mkdir(parents=True)
+    (path / "actor_meta.json").write_text(json.dumps({"train_tasks": tasks, "algo": algo, "seed": seed}))
+    lines = []
+    for i, s in enumerate(steps):
+        lines.append(json.dumps({"step": s, "tasks": {t: {"reward": rewards[t][i], "success": rewards[t][i] / 10,
+                                                          "steps": 100.0} for t in tasks}}))
+    (path / "logs" / "eval.jsonl").write_text("\n".join(lines) + "\n")
+
+
+def test_steps_to_fraction():
+    assert lc.steps_to_fraction([0, 10, 20, 30], [-10.0, -1.0, 0.0, 0.0], 0.9, final_window=2) == 10
+    assert lc.steps_to_fraction([0, 10, 20, 30], [-10.0, -2.0, -0.5, 0.0], 0.9, final_window=1) == 20
+    assert lc.steps_to_fraction([0, 10], [1.0, 0.5]) is None  # no improvement: undefined
+    assert lc.steps_to_fraction([0], [1.0]) is None
+
+
+def test_compare_counts_strl_steps_over_all_tasks(tmp_path):
+    tasks = ["T1", "T2"]
+    # MTSAC: mean reward 0 -> 9 -> 10 -> 10 at total steps 0, 1000, 2000, 3000: 90 % at 1000.
+    fake_run(tmp_path / "m", tasks, "mtsac", 0, [0, 1000, 2000, 3000],
+             {"T1": [0, 8, 10, 10], "T2": [0, 10, 10, 10]})
+    # STRL: each task reaches 90 % at its own step 1000 -> 2000 total steps (2 tasks side by side).
+    fake_run(tmp_path / "s1", ["T1"], "sac", 0, [0, 500, 1000, 1500], {"T1": [0, 5, 9.5, 10]})
+    fake_run(tmp_path / "s2", ["T2"], "sac", 0, [0, 500, 1000, 1500], {"T2": [0, 2, 9.5, 10]})
+    out = lc.compare([str(tmp_path / "m")], [str(tmp_path / "s1"), str(tmp_path / "s2")], 0.9, 1,
+                     tmp_path / "fig7.png")
+    assert out["mtsac"]["steps_to_fraction"] == [1000]
+    assert out["strl"]["steps_to_fraction"] == [2000]
+    assert out["strl"]["steps_to_fraction_per_task"] == {"T1": [1000], "T2": [1000]}
+    assert out["ratio_mtsac_over_strl"] == pytest.approx(0.5)
+    assert out["mtsac"]["final_success"] == {"T1": [1.0], "T2": [1.0]}
+    assert (tmp_path / "fig7.png").stat().st_size > 1000
