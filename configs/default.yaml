@@ -8,7 +8,7 @@ algo: mtsac            # mtsac | sac (STRL, one policy per task) | dr (domain ra
 tasks: [T1, T2, T3, T4]  # task set of mtsac; the evaluation set of dr
 task: T1               # the single training task of sac / mdrl
 seed: 0
-total_steps: 20000     # (run control) collected env transitions (sized for make run's 60-minute budget)
+total_steps: 60000     # (run control) collected env transitions (sized for make run's 60-minute budget)
 warmup_steps: 2000     # first transitions collected with the k-hat policy (a = 0 + noise), no updates
 utd: 0.5               # updates per collected transition (paper: 1; configs/paper.yaml)
 threads: 1             # (run control) torch.set_num_threads; 1 measured fastest in the loop (39 ms/update vs 132 ms with 2 + OMP PASSIVE, 37 ms with 2 + ACTIVE on an idle machine, far worse ACTIVE under load)
@@ -28,7 +28,7 @@ env:
 controller:            # Eq. 14 (fitrl.transforms.controller)
   k_hat: null          # 10 gains; null: DEFAULT_K_HAT (FVFC-CP). mdrl uses k_hat[:6] and k_V = 0
   action_map: residual # residual | bounds
-  residual_fraction: 0.2
+  residual_fraction: 0.4  # a in [-1,1] spans k-hat +- 40 % of each half-range: k_Fz in [0, 1.2e-5] (benchmarks/oracle_schedule.py)
 
 network:
   preset: default      # fitrl.networks.NETWORK_PRESETS: default | paper | tiny
@@ -41,7 +41,7 @@ loss:
   lr_actor: 3.0e-4
   lr_critic: 3.0e-4
   lr_alpha: 3.0e-4
-  alpha_init: 1.0
+  alpha_init: 0.01     # 1.0 kept the policy near uniform (entropy 6.7 -> 5.9 nats over 20k steps)
   target_entropy: auto # auto = -dim(a), or a number
   loss_function: smooth_l1
   pcgrad: true         # Eq. 20 over per-task actor and critic gradients (mtsac only)
@@ -64,7 +64,7 @@ collection:
   warmup_noise: 0.1    # std of the Gaussian action noise around a = 0 (k-hat) during warm-up
 
 eval:                  # (run control) deterministic evaluation on the training tasks
-  interval: 10000      # env steps; 0 = only at the end
+  interval: 5000       # env steps; 0 = only at the end
   at_start: false      # also evaluate the untrained actor at step 0 (learning curves)
   trials: 20           # per task
   seed: 1000           # selection seed set (report on another one with `fitrl evaluate`)

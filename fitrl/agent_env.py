@@ -91,7 +91,7 @@ def make_agent_env(
         InsertionPointForce.from_env(base, window=force_window),
         make_vision(vision, base, variation),
         controller,
-        *state_transforms(StateSpec(force_limit=base.config.episode.force_limit,
+        *state_transforms(StateSpec(force_limit=base.config.episode.force_limit, max_steps=base.config.episode.max_steps,
                                     vision_limit=base.config.episode.vision_limit), frames,
                           len(tasks) if task_encoding else None),
         RewardSum(),

@@ -106,11 +106,15 @@ def test_truncation_at_t_max_and_step_count():
     tasks = [Task("hover", 0.02e-3, max_offset=0, max_tilt_deg=0)]
     env = PegInHoleEnv(tasks, num_envs=1, seed=0)
     td = env.reset()
+    rewards = []
     for k in range(150):
         td.set("action", torch.zeros(1, 6))
         td = env.step(td)["next"]
+        rewards.append(td["reward"].item())
     assert td["truncated"].item() and not td["terminated"].item()
     assert td["step_count"].item() == 150 and td["info", "failure_code"].item() == 3
+    # a timeout is a failure (METHOD.md §2): paid k_f = −10 on its last step, on top of the step penalty
+    assert rewards[-1] == pytest.approx(-10.05, abs=1e-3) and max(rewards[:-1]) > -1.0
 
 
 def test_reward_of_a_successful_aligned_episode_is_near_the_papers_22():

@@ -42,7 +42,7 @@ def test_exact_layout_frames_and_one_hot():
     loc, scale = StateSpec().loc_scale()
     assert torch.allclose(obs[:, -1, :D], td["state"], atol=1e-6)
     raw = torch.cat([td["robot", "flange_disp"], td["robot", "depth_est"], td["force", "wrench_p"],
-                     td["vision", "features"], td["vision", "valid"].float(), td["controller", "gains"]], -1)
+                     td["vision", "features"], td["vision", "valid"].float(), td["controller", "gains"], td["step_count"].float()], -1)
     assert torch.allclose(td["state"], (raw - loc) / scale, atol=1e-5)
     # frames are in time order: the depth estimate grows from old to new
     depth_col = 6
@@ -69,10 +69,22 @@ def test_previous_gains_enter_the_state():
     td["action"] = torch.ones(2, 10)
     td = env.step(td)["next"]
     loc, scale = StateSpec().loc_scale()
-    gains_norm = td["state"][:, -10:]
+    gains_norm = td["state"][:, -11:-1]
     from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_HIGH
     assert torch.all((td["controller", "gains"] > DEFAULT_K_HAT) | (td["controller", "gains"] == GAIN_HIGH))
-    assert torch.allclose(td["controller", "gains"], gains_norm * scale[-10:] + loc[-10:], atol=1e-7)
+    assert torch.allclose(td["controller", "gains"], gains_norm * scale[-11:-1] + loc[-11:-1], atol=1e-7)
+
+
+def test_elapsed_steps_enter_the_state_and_can_be_left_out():
+    env = make_agent_env(TASKS, 2, vision="ground_truth", seed=0)
+    td = env.reset()
+    assert torch.equal(td["state"][:, -1], torch.full((2,), -1.0))  # step 0 of T_max = 150
+    td = _step(env, td, 3)
+    assert torch.allclose(td["state"][:, -1], torch.full((2,), 3 / 75 - 1.0))
+    paper = StateSpec(entries=StateSpec().entries[:-1])  # the paper's s̄_t, without the clock
+    assert paper.dim == D - 1
+    ts = state_transforms(paper, 5, None)
+    assert not any(("robot", "steps_f") in getattr(t, "out_keys", []) for t in ts)
 
 
 def test_bad_stack_length():

@@ -113,6 +113,9 @@ class EpisodeConfig:
     step_penalty: float = 0.05  # k_stp
     success_reward: float = 20.0  # k_s
     failure_reward: float = -10.0  # k_f
+    # METHOD.md §2 counts T_max among the failures; the step stays a truncation (bootstrapped) but is
+    # paid like one: without it a slow T1/T2 insertion costs nothing beyond 0.05 per step
+    timeout_reward: float = -10.0
     fault_speed: float = 5.0  # peg speed (m/s) that counts as an ejection (contact spikes reach ~1 m/s)
 
 

@@ -27,7 +27,7 @@ key                            shape   meaning
 =============================  ======  =============================================================
 
 Reward (Eq. 15): k_i·progress(mm) − k_F‖F_P‖ − k_M‖M_P‖ − k_stp + (k_s on success | k_f on
-failure), with F_z left out of ‖F_P‖ for interference fits (f < 0). F_P, M_P come from the measured
+failure | timeout_reward on a timeout), with F_z left out of ‖F_P‖ for interference fits (f < 0). F_P, M_P come from the measured
 compensated wrench moved to O_P (Eq. 5). Success: true depth ≥ H. Failure: |F'_S| over the force
 limits or |V_P| over the vision limits (ground truth, at the camera scale). Truncation: T_max steps.
 
@@ -287,7 +287,7 @@ class PegInHoleEnv(EnvBase):
         failure = ~success & ~fault & (over_f | over_v)
         truncated = ~success & ~failure & ~fault & (self.steps >= ep.max_steps)
         code = np.where(fault, 4, np.where(failure & over_f, 1, np.where(failure, 2, np.where(truncated, 3, 0))))
-        reward = self._reward(depth, wrench_c, success, failure)
+        reward = self._reward(depth, wrench_c, success, failure, truncated)
         reward[fault] = 0.0
         self.prev_depth = np.where(fault, self.prev_depth, depth)
         out = self._observe(success, failure, fault, code, truncated, raw, wrench_c, pose, vis)
@@ -323,7 +323,7 @@ class PegInHoleEnv(EnvBase):
         """Depth the robot infers from its flange height (zero pose: peg bottom at the mouth)."""
         return -self.cmd[:, 2]
 
-    def _reward(self, depth, wrench_c, success, failure) -> np.ndarray:
+    def _reward(self, depth, wrench_c, success, failure, timeout) -> np.ndarray:
         ep, g = self.config.episode, self.config.geometry
         lever = insertion_point_lever(self.config.cup.sensor_lever, self.depth_estimate(), g.peg_height)
         wp = wrench_at_insertion_point(wrench_c, lever)
@@ -333,7 +333,8 @@ class PegInHoleEnv(EnvBase):
         mnorm = np.linalg.norm(wp[:, 3:6], axis=1)
         progress_mm = (np.clip(depth, 0, None) - np.clip(self.prev_depth, 0, None)) * 1e3
         r = ep.k_insert_per_mm * progress_mm - ep.k_force * fnorm - ep.k_moment * mnorm - ep.step_penalty
-        return r + np.where(success, ep.success_reward, 0.0) + np.where(failure, ep.failure_reward, 0.0)
+        r = r + np.where(success, ep.success_reward, 0.0) + np.where(failure, ep.failure_reward, 0.0)
+        return r + np.where(timeout, ep.timeout_reward, 0.0)
 
     def _observe(self, success, failure, fault, code, truncated, wrench, wrench_c, pose, vis=None) -> TensorDict:
         n = self.num_envs

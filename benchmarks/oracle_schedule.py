@@ -1,0 +1,103 @@
+"""Headroom of the residual action space: a privileged two-phase k_F,z schedule on every subtask.
+
+A hand-made gain schedule that reads the *true* insertion depth (``("privileged", "depth")``, which
+no policy sees; the learned policy gets the robot's depth estimate in s̄_t): k_F,z = ``entry`` while
+the peg is less than ``switch`` deep (soft landing on the chamfer and rim), ``inside`` below it (fast
+insertion against the interference force), every other gain at k̂. It shows what a depth-dependent
+gain schedule inside ``controller.residual_fraction`` can reach, i.e. whether the ≥ 95 % target is
+in the action space at all. Prints JSON::
+
+    {"variation", "trials", "seed", "settings": [{"residual_fraction", "k_Fz_entry", "k_Fz_inside",
+     "switch_mm", "per_task": {T: {"success", "failures": {name: count}, "mean_steps"}},
+     "worst_task_success"}], "seconds"}
+
+Usage: python benchmarks/oracle_schedule.py --trials 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import torch
+
+from fitrl.agent_env import make_agent_env
+from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
+from fitrl.envs.peg_env import FAILURE_CODES
+from fitrl.evaluation import episode_seed, run_episodes
+from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
+
+KFZ = GAIN_NAMES.index("k_Fz")
+
+# (residual_fraction, k_Fz entry, k_Fz inside, switch depth in mm); the first row is k̂ (FVFC-CP)
+SETTINGS = [
+    (0.2, 6e-6, 6e-6, 0.2),
+    (0.2, 9e-6, 3e-6, 0.2),
+    (0.3, 1.05e-5, 1.5e-6, 0.2),
+    (0.4, 1.2e-5, 0.0, 0.2),
+    (0.4, 1.2e-5, 0.0, 0.1),
+    (0.4, 1.2e-5, 0.0, 0.5),
+    (0.4, 1.2e-5, 1.2e-5, 0.2),
+    (0.4, 0.0, 0.0, 0.2),
+]
+
+
+def action_for(k_fz: float, fraction: float) -> float:
+    """The residual action a_Fz ∈ [−1, 1] that gives ``k_fz`` (Eq. 14, residual map)."""
+    half = fraction * 0.5 * float(GAIN_HIGH[KFZ] - GAIN_LOW[KFZ])
+    a = (k_fz - float(DEFAULT_K_HAT[KFZ])) / half
+    if not -1.0 - 1e-6 <= a <= 1.0 + 1e-6:
+        raise ValueError(f"k_Fz = {k_fz:g} is outside residual_fraction {fraction} around k̂ "
+                         f"([{float(DEFAULT_K_HAT[KFZ]) - half:g}, {float(DEFAULT_K_HAT[KFZ]) + half:g}])")
+    return float(np.clip(a, -1.0, 1.0))
+
+
+def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: float, trials: int, seed: int,
+                variation: VariationConfig) -> dict:
+    jobs = [(j, k) for j in range(len(tasks)) for k in range(trials)]
+    env = make_agent_env(tasks, len(jobs), controller=FVFCController(residual_fraction=fraction), vision="analytic",
+                         variation=variation, slot_tasks=[j for j, _ in jobs], seed=seed)
+    a_entry, a_inside = action_for(entry, fraction), action_for(inside, fraction)
+    adim = env.action_spec.shape[-1]
+
+    def policy(td):
+        depth = td["privileged", "depth"].reshape(-1)
+        a = torch.zeros(depth.shape[0], adim)
+        a[:, KFZ] = torch.where(depth < switch_mm * 1e-3, a_entry, a_inside)
+        td.set("action", a)
+        return td
+
+    recs = run_episodes(env, policy, [episode_seed(seed, j, k) for j, k in jobs], [j for j, _ in jobs], tasks,
+                        [k for _, k in jobs])
+    per_task = {}
+    for j, t in enumerate(tasks):
+        rs = [r for r, (jj, _) in zip(recs, jobs) if jj == j]
+        fails: dict[str, int] = {}
+        for r in rs:
+            if not r.success:
+                fails[FAILURE_CODES[r.failure_code]] = fails.get(FAILURE_CODES[r.failure_code], 0) + 1
+        per_task[t.name] = {"success": float(np.mean([r.success for r in rs])), "failures": fails,
+                            "mean_steps": float(np.mean([r.steps for r in rs]))}
+    return {"residual_fraction": fraction, "k_Fz_entry": entry, "k_Fz_inside": inside, "switch_mm": switch_mm,
+            "per_task": per_task, "worst_task_success": min(v["success"] for v in per_task.values())}
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--trials", type=int, default=50)
+    p.add_argument("--seed", type=int, default=9)
+    p.add_argument("--variation", default="realistic")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    t0 = time.time()
+    tasks = decompose_fit_range(FitRange())
+    var = VariationConfig.from_name(args.variation)
+    rows = [run_setting(tasks, *s, trials=args.trials, seed=args.seed, variation=var) for s in SETTINGS]
+    print(json.dumps({"variation": args.variation, "trials": args.trials, "seed": args.seed, "settings": rows,
+                      "seconds": round(time.time() - t0, 1)}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
