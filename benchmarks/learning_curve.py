@@ -25,7 +25,7 @@ Examples::
 
     {"fraction", "final_window", "mtsac": {"runs", "steps_to_fraction": [per seed], "final_mean_reward",
      "final_success": {T: [...]}}, "strl": {same, "steps_to_fraction_per_task": {T: [...]}},
-     "ratio_mtsac_over_strl", "png"}
+     "ratio_mtsac_over_strl", "mtsac_steps_to_strl_final", "strl_steps_to_mtsac_final", "png"}
 
 Steps there are *total* env transitions over all subtasks: MTSAC's own count, and for STRL the
 number of subtasks times the per-task step (the task runs progress side by side). "Steps to 90 % of
@@ -33,6 +33,8 @@ the final reward" (the paper's efficiency claim: MTSAC needs >= 50 % fewer) is t
 at which the mean reward over the subtasks has covered ``fraction`` of the way from its first
 evaluation (step 0 with ``eval.at_start=true``) to its final value (the mean of the last
 ``final_window`` evaluations); ``null`` where the final value is not above the first.
+``mtsac_steps_to_strl_final`` (per MTSAC seed) is the first evaluation at which MTSAC's mean reward
+reaches STRL's final one (mean over STRL seeds), and the other way round; ``null``: never.
 """
 
 from __future__ import annotations
@@ -148,6 +150,11 @@ def compare(mtsac_runs: list[str], strl_runs: list[str], fraction: float, final_
     m = [x for x in out["mtsac"]["steps_to_fraction"] if x is not None]
     st = [x for x in out["strl"]["steps_to_fraction"] if x is not None]
     out["ratio_mtsac_over_strl"] = round(float(np.mean(m)) / float(np.mean(st)), 3) if m and st else None
+    # defined even where one method never improves on its start: the steps one method needs to
+    # reach the other's final mean reward (mean over that method's seeds), per seed
+    for a, b in (("mtsac", "strl"), ("strl", "mtsac")):
+        level = float(np.mean(out[b]["final_mean_reward"]))
+        out[f"{a}_steps_to_{b}_final"] = [steps_to_threshold(st_, mean, level) for st_, mean in plot_data[a]]
     plot_compare(plot_data, success_curves, png, fraction)
     out["png"] = str(png)
     return out

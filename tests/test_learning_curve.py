@@ -46,4 +46,6 @@ def test_compare_counts_strl_steps_over_all_tasks(tmp_path):
     assert out["strl"]["steps_to_fraction_per_task"] == {"T1": [1000], "T2": [1000]}
     assert out["ratio_mtsac_over_strl"] == pytest.approx(0.5)
     assert out["mtsac"]["final_success"] == {"T1": [1.0], "T2": [1.0]}
+    # mean rewards: MTSAC 0, 9, 10, 10; STRL 0, 3.5, 9.5, 10 (both final 10)
+    assert out["mtsac_steps_to_strl_final"] == [2000] and out["strl_steps_to_mtsac_final"] == [3000]
     assert (tmp_path / "fig7.png").stat().st_size > 1000
