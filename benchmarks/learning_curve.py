@@ -33,7 +33,7 @@ the final reward" (the paper's efficiency claim: MTSAC needs >= 50 % fewer) is t
 at which the mean reward over the subtasks has covered ``fraction`` of the way from its first
 evaluation (step 0 with ``eval.at_start=true``) to its final value (the mean of the last
 ``final_window`` evaluations); ``null`` where the final value is not above the first.
-``mtsac_steps_to_strl_final`` (per MTSAC seed) is the first evaluation at which MTSAC's mean reward
+``ratio_mtsac_over_strl`` is ``null`` unless every seed of both has a value. ``mtsac_steps_to_strl_final`` (per MTSAC seed) is the first evaluation at which MTSAC's mean reward
 reaches STRL's final one (mean over STRL seeds), and the other way round; ``null``: never.
 """
 
@@ -149,7 +149,10 @@ def compare(mtsac_runs: list[str], strl_runs: list[str], fraction: float, final_
         out[label] = res
     m = [x for x in out["mtsac"]["steps_to_fraction"] if x is not None]
     st = [x for x in out["strl"]["steps_to_fraction"] if x is not None]
-    out["ratio_mtsac_over_strl"] = round(float(np.mean(m)) / float(np.mean(st)), 3) if m and st else None
+    # only where every seed of both methods improved on its start: a mean over the seeds that did would
+    # compare MTSAC with STRL's luckiest seeds
+    complete = len(m) == len(out["mtsac"]["steps_to_fraction"]) and len(st) == len(out["strl"]["steps_to_fraction"])
+    out["ratio_mtsac_over_strl"] = round(float(np.mean(m)) / float(np.mean(st)), 3) if m and st and complete else None
     # defined even where one method never improves on its start: the steps one method needs to
     # reach the other's final mean reward (mean over that method's seeds), per seed
     for a, b in (("mtsac", "strl"), ("strl", "mtsac")):

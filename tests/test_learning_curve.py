@@ -49,3 +49,14 @@ def test_compare_counts_strl_steps_over_all_tasks(tmp_path):
     # mean rewards: MTSAC 0, 9, 10, 10; STRL 0, 3.5, 9.5, 10 (both final 10)
     assert out["mtsac_steps_to_strl_final"] == [2000] and out["strl_steps_to_mtsac_final"] == [3000]
     assert (tmp_path / "fig7.png").stat().st_size > 1000
+
+
+def test_ratio_is_null_when_a_seed_never_improves(tmp_path):
+    fake_run(tmp_path / "m", ["T1"], "mtsac", 0, [0, 10, 20], {"T1": [0, 9, 10]})
+    fake_run(tmp_path / "a", ["T1"], "sac", 0, [0, 10, 20], {"T1": [0, 9, 10]})
+    fake_run(tmp_path / "b", ["T1"], "sac", 1, [0, 10, 20], {"T1": [5, 1, 0]})  # ends below its start
+    out = lc.compare([str(tmp_path / "m")], [str(tmp_path / "a"), str(tmp_path / "b")], 0.9, 1, tmp_path / "f.png")
+    assert out["strl"]["steps_to_fraction"] == [10, None]
+    assert out["ratio_mtsac_over_strl"] is None
+    # STRL's final mean reward over its seeds is 5: MTSAC reaches it at step 10, STRL seed 0 too
+    assert out["mtsac_steps_to_strl_final"] == [10] and out["strl_steps_to_mtsac_final"] == [20, None]
