@@ -13,4 +13,4 @@ import os as _os
 # 39 ms, which does not depend on the wait policy.)
 _os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -137,8 +138,9 @@ def test_bad_runs_and_resumes(tiny_run, tmp_path, monkeypatch):
         run_train([], config="tiny", run_dir=str(run), **QUIET)
     with pytest.raises(ConfigError, match="another config"):
         run_train(["loss.gamma=0.9"], resume=str(run), **QUIET)
+    written_by = fitrl.__version__
     monkeypatch.setattr(fitrl, "__version__", "9.9.9")
-    with pytest.raises(ConfigError, match="fitrl 0.1.0, this is fitrl 9.9.9"):
+    with pytest.raises(ConfigError, match=f"fitrl {re.escape(written_by)}, this is fitrl 9.9.9"):
         run_train([], resume=str(run), **QUIET)
     monkeypatch.undo()
     # nothing of the run was overwritten
