@@ -8,8 +8,8 @@ ends an episode as a failure (METHOD.md §2), and a policy that cannot see the c
 slow insertion that will time out from one that will not (Pardo et al. 2018, *Time limits in
 reinforcement learning*); leave ``("robot", "steps_f")`` out of ``entries`` for the paper's state.
 Built as ``DTypeCastTransform`` (valid flag, step count → float) + ``CatTensors`` +
-``ObservationNorm``; stacked once,
-in the env, by ``UnsqueezeTransform`` + ``CatFrames`` (newest frame last); then
+``ObservationNorm``; stacked once, in the env, by ``UnsqueezeTransform`` + ``CatFrames`` (newest
+frame last); then
 :class:`~fitrl.transforms.TaskEncoding` appends the one-hot to every frame.
 
 Example:
