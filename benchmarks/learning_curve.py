@@ -33,7 +33,8 @@ the final reward" (the paper's efficiency claim: MTSAC needs >= 50 % fewer) is t
 at which the mean reward over the subtasks has covered ``fraction`` of the way from its first
 evaluation (step 0 with ``eval.at_start=true``) to its final value (the mean of the last
 ``final_window`` evaluations); ``null`` where the final value is not above the first.
-``ratio_mtsac_over_strl`` is ``null`` unless every seed of both has a value. ``mtsac_steps_to_strl_final`` (per MTSAC seed) is the first evaluation at which MTSAC's mean reward
+``ratio_mtsac_over_strl`` is ``null`` unless every seed of both has a value.
+``mtsac_steps_to_strl_final`` (per MTSAC seed) is the first evaluation at which MTSAC's mean reward
 reaches STRL's final one (mean over STRL seeds), and the other way round; ``null``: never.
 """
 
@@ -99,7 +100,7 @@ def mean_reward_curve(run_dirs: list[str], strl: bool) -> tuple[list[int], list[
     for r in run_dirs:
         evals = read_curve(r)
         steps = [e["step"] for e in evals]
-        names = _run_tasks(r) if not strl else [_run_tasks(r)[0]]
+        names = _run_tasks(r)[:1] if strl else _run_tasks(r)
         for name in names:
             per_task[name] = (steps, [e["tasks"][name]["reward"] for e in evals],
                               [e["tasks"][name]["success"] for e in evals])
