@@ -48,6 +48,9 @@ loss:
   pcgrad_reduction: mean  # mean | sum (PCGrad paper Alg. 1)
   critic_warmup_updates: 0  # first updates train critics and alpha only
 
+actor_average:         # Polyak average of the actor's weights (fitrl.training.averaging)
+  tau: 0.0             # per update, in (0, 1]; 0 = off. On: the average is evaluated, kept as best/final actor
+
 buffer:
   capacity_per_task: 100000
   storage: memmap      # memmap (files under the run folder) | lazy (RAM)
@@ -66,6 +69,7 @@ collection:
 eval:                  # (run control) deterministic evaluation on the training tasks
   interval: 5000       # env steps; 0 = only at the end
   at_start: false      # also evaluate the untrained actor at step 0 (learning curves)
+  online_too: false    # with actor_average on, also evaluate the online actor (eval_online/*, eval_online.jsonl)
   trials: 20           # per task
   seed: 1000           # selection seed set (report on another one with `fitrl evaluate`)
   max_envs: 100

@@ -255,6 +255,9 @@ def validate_config(cfg: DictConfig) -> DictConfig:
         raise ConfigError(f"loss.pcgrad={lo.pcgrad!r}: expected true or false")
     _choice("loss.pcgrad_reduction", lo.pcgrad_reduction, ("mean", "sum"))
     _int("loss.critic_warmup_updates", lo.critic_warmup_updates, 0)
+    tau = cfg.actor_average.tau
+    if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not 0.0 <= tau <= 1.0:
+        raise ConfigError(f"actor_average.tau={tau!r}: expected a number in [0, 1] (0 = off)")
     b = cfg.buffer
     _int("buffer.capacity_per_task", b.capacity_per_task, 1)
     _choice("buffer.storage", b.storage, ("memmap", "lazy"))
@@ -276,8 +279,9 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     _int("eval.trials", e.trials, 0)
     _int("eval.seed", e.seed, 0)
     _int("eval.max_envs", e.max_envs, 1)
-    if not isinstance(e.at_start, bool):
-        raise ConfigError(f"eval.at_start={e.at_start!r}: expected true or false")
+    for k in ("at_start", "online_too"):
+        if not isinstance(e[k], bool):
+            raise ConfigError(f"eval.{k}={e[k]!r}: expected true or false")
     _int("checkpoint.interval", cfg.checkpoint.interval, 0)
     _int("logger.log_interval", cfg.logger.log_interval, 1)
     for k in ("wandb", "progress"):

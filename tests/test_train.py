@@ -115,6 +115,26 @@ def test_eval_at_start_logs_the_untrained_actor(tmp_path):
     assert steps == [0, 96]
 
 
+def test_actor_average_is_evaluated_kept_and_resumed(tmp_path):
+    run = tmp_path / "avg"
+    common = ["actor_average.tau=0.05", "eval.online_too=true", "eval.interval=96", "checkpoint.interval=96"]
+    run_train([*common, "total_steps=96"], config="tiny", run_dir=str(run), **QUIET)
+    ck = load_checkpoint(run)
+    assert ck["actor_average"]["updates"] == ck["updates"] > 0
+    avg = ck["actor_average"]["module"]
+    kept = torch.load(run / "actor.pt", weights_only=True)  # the exported actor is the average …
+    assert all(torch.equal(kept[k], v) for k, v in avg.items())
+    online = [v for k, v in ck["loss"].items() if k.startswith("actor_network_params.")]
+    assert len(online) == len(kept)  # … which lags the online actor
+    assert any(not torch.equal(a, b) for a, b in zip(kept.values(), online))
+    ev = [json.loads(x)["step"] for x in (run / "logs" / "eval_online.jsonl").read_text().splitlines()]
+    assert ev == [96]
+    assert [v for _, v in _csv(run, "eval_online/success_T1")]
+    run_train(["total_steps=192"], resume=str(run), **QUIET)  # the average carries on
+    ck2 = load_checkpoint(run)
+    assert ck2["actor_average"]["updates"] == ck2["updates"] > ck["updates"]
+
+
 @pytest.mark.parametrize("override, match", [
     ("algo=ppo", "algo='ppo'"),
     ("tasks=[T1,T9]", "unknown task"),
@@ -122,6 +142,7 @@ def test_eval_at_start_logs_the_untrained_actor(tmp_path):
     ("network.batch_per_task=2000", "exceeds buffer.capacity_per_task"),
     ("nope=1", "unknown config key 'nope'"),
     ("loss.nope=1", "unknown config key 'loss.nope'"),
+    ("actor_average.tau=1.5", "actor_average.tau=1.5"),
 ])
 def test_bad_config_is_a_clear_error(tmp_path, override, match):
     run = tmp_path / "bad"

@@ -5,6 +5,7 @@ A checkpoint is one ``torch.save`` dict of tensors and plain python values (load
 
     format, fitrl_version, config (plain dict), config_hash, step (collected transitions), updates,
     episodes, resumes, loss (MTSACLoss.state_dict(): actor, critics, target critics, log α_j),
+    actor_average (ActorAverage.state_dict() or None),
     updater (Adam states, PCGrad RNG), selector / warmup_selector (TaskSelector.state_dict()),
     rng (torch, numpy, python, warm-up noise), buffers_dir, buffer_counts, best, logger, elapsed_s
 

@@ -218,4 +218,4 @@ def run_paths(run_dir: str | os.PathLike) -> dict[str, Path]:
     r = Path(run_dir)
     return {"root": r, "config": r / "config.yaml", "checkpoints": r / "checkpoints", "buffers": r / "buffers",
             "live": r / "buffers" / "_live", "logs": r / "logs", "wandb": r / "wandb",
-            "eval_log": r / "logs" / "eval.jsonl"}
+            "eval_log": r / "logs" / "eval.jsonl", "eval_online_log": r / "logs" / "eval_online.jsonl"}

@@ -92,7 +92,7 @@ def _flat(d: dict, prefix: str = "") -> dict:
 
 
 def trim_logs(log_dir: str | os.PathLike, step: int) -> None:
-    """Drop CSV rows and ``eval.jsonl`` lines logged after ``step`` (a resumed run re-logs them)."""
+    """Drop CSV rows and ``eval*.jsonl`` lines logged after ``step`` (a resumed run re-logs them)."""
     root = Path(log_dir)
     if not root.exists():
         return
@@ -101,8 +101,7 @@ def trim_logs(log_dir: str | os.PathLike, step: int) -> None:
         keep = [r for r in rows if r and _row_step(r) <= step]
         if len(keep) != len(rows):
             f.write_text("".join(r + "\n" for r in keep))
-    ev = root / "eval.jsonl"
-    if ev.exists():
+    for ev in sorted(root.glob("eval*.jsonl")):
         lines = [ln for ln in ev.read_text().splitlines() if ln.strip()]
         keep = [ln for ln in lines if json.loads(ln).get("step", 0) <= step]
         if len(keep) != len(lines):

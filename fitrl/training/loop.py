@@ -5,7 +5,9 @@
     for batch in collector:                          # sequential: 1 frame; parallel: N x k frames
         stats(batch); buffers.extend(batch)          # per-task replay buffers (routed by task_id)
         after warm-up: utd x len(batch) updates      # one mini-batch per task each (Eq. 19-21)
+        (actor_average.tau > 0: Polyak average of the actor after each update)
         every eval.interval steps: deterministic evaluation on the training tasks, best actor kept
+                                   (the average when on; eval.online_too: the online actor as well)
         every checkpoint.interval steps: checkpoint (atomic; buffers saved alongside)
 
 :func:`new_run` creates a run folder (never over an existing one), :func:`resume_run` reloads one
@@ -39,6 +41,7 @@ from fitrl.config import (
 )
 from fitrl.evaluation import evaluate_tasks
 from fitrl.policies import actor_policy, make_policy_env, save_actor, write_json_atomic
+from fitrl.training.averaging import ActorAverage
 from fitrl.training.checkpoint import (
     buffers_subdir,
     check_compatible,
@@ -197,8 +200,12 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
     loss = make_loss(cfg, actor, qvalues, n_tasks)
     updater = make_updater(cfg, loss, seed + 4)
     noise_gen = torch.Generator().manual_seed(seed + 5)
+    tau_avg = float(cfg.actor_average.tau)
+    average = ActorAverage(actor, tau_avg) if tau_avg > 0 else None
     if resumed:
         loss.load_state_dict(state["loss"])
+        if average is not None:
+            average.load_state_dict(state["actor_average"])
         updater.load_state_dict(state["updater"])
         set_rng_state(state["rng"])
         noise_gen.set_state(state["rng"]["noise"])
@@ -213,7 +220,10 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
     write_json_atomic(Path(run_dir) / "actor_meta.json", {
         **(json.loads((Path(run_dir) / "actor_meta.json").read_text()) if resumed and
            (Path(run_dir) / "actor_meta.json").exists() else {}), **meta})
-    evaluator = _EvalRunner(cfg, meta, setup, actor)
+    eval_actor = actor if average is None else average.module  # evaluated, kept as best / final
+    evaluator = _EvalRunner(cfg, meta, setup, eval_actor)
+    online_evaluator = (_EvalRunner(cfg, meta, setup, actor)
+                        if average is not None and bool(cfg.eval.online_too) else None)
 
     # ---- logging
     exp_name = Path(run_dir).name
@@ -280,6 +290,7 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
             "config": to_container(cfg), "config_hash": config_hash(cfg), "step": step,
             "updates": updater.updates, "episodes": list(ep_stats.total), "resumes": resumes,
             "loss": loss.state_dict(), "updater": updater.state_dict(), "selector": selector.state_dict(),
+            "actor_average": None if average is None else average.state_dict(),
             "warmup_selector": warm_selector.state_dict(), "rng": {**get_rng_state(), "noise": noise_gen.get_state()},
             "upd_credit": upd_credit, "best": best, "last_eval_step": last_eval_step,
             "logger": {"wandb_id": logger.wandb_id, "exp_name": exp_name},
@@ -288,27 +299,33 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
         save_checkpoint(run_dir, st, buffers)
         last_ckpt_step = step
 
+    def log_eval(res: dict[str, Any], prefix: str, path: Path) -> None:
+        metrics = {f"{prefix}/mean_success": res["mean_success"], f"{prefix}/mean_reward": res["mean_reward"]}
+        for t, r in res["tasks"].items():
+            metrics[f"{prefix}/success_{t}"] = r["success"]
+            metrics[f"{prefix}/reward_{t}"] = r["reward"]
+            if r["steps"] is not None:
+                metrics[f"{prefix}/steps_{t}"] = r["steps"]
+        logger.log(metrics, step)
+        with open(path, "a") as f:
+            f.write(json.dumps({"step": step, "updates": updater.updates, **res}) + "\n")
+
     def evaluate() -> dict[str, Any]:
         nonlocal last_eval_step
         res = evaluator()
         last_eval_step = step
-        metrics = {"eval/mean_success": res["mean_success"], "eval/mean_reward": res["mean_reward"]}
-        for t, r in res["tasks"].items():
-            metrics[f"eval/success_{t}"] = r["success"]
-            metrics[f"eval/reward_{t}"] = r["reward"]
-            if r["steps"] is not None:
-                metrics[f"eval/steps_{t}"] = r["steps"]
-        logger.log(metrics, step)
-        with open(paths["eval_log"], "a") as f:
-            f.write(json.dumps({"step": step, "updates": updater.updates, **res}) + "\n")
+        log_eval(res, "eval", paths["eval_log"])
+        if online_evaluator is not None:
+            log_eval(online_evaluator(), "eval_online", paths["eval_online_log"])
         score = (res["mean_success"], res["mean_reward"])
         if best["score"] is None or score > (best["score"], best["reward"]):
             best.update(score=res["mean_success"], reward=res["mean_reward"], step=step)
-            save_actor(run_dir, actor, meta, "best", step=step, mean_success=res["mean_success"],
+            save_actor(run_dir, eval_actor, meta, "best", step=step, mean_success=res["mean_success"],
                        mean_reward=res["mean_reward"])
             paths["checkpoints"].mkdir(parents=True, exist_ok=True)
             save_torch_atomic({"format": 1, "fitrl_version": fitrl.__version__, "config_hash": config_hash(cfg),
-                               "step": step, "eval": json.loads(json.dumps(res)), "loss": loss.state_dict()},
+                               "step": step, "eval": json.loads(json.dumps(res)), "loss": loss.state_dict(),
+                               "actor_average": None if average is None else average.state_dict()},
                               paths["checkpoints"] / "best.pt")
         postfix["eval"] = f"{res['mean_success']:.2f}"
         return res
@@ -341,6 +358,8 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
                 t2 = time.perf_counter()
                 for _ in range(n_upd):
                     stats_buf.append(updater.update(sample_all(buffers).reshape(-1)))
+                    if average is not None:
+                        average.update()
                 t_update += time.perf_counter() - t2
             pbar.update(k)
             if len(stats_buf) >= log_interval or (not stats_buf and step - mark["step"] >= log_interval):
@@ -359,7 +378,7 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
             last_res = evaluate()
         if last_ckpt_step != step:
             checkpoint()
-        save_actor(run_dir, actor, meta, "final", step=step,
+        save_actor(run_dir, eval_actor, meta, "final", step=step,
                    **({"mean_success": last_res["mean_success"]} if last_res else {}))
         st = json.loads((Path(run_dir) / "actor_meta.json").read_text())
         st["buffers"] = buffers_subdir(step)  # the replay buffers saved with the last checkpoint
