@@ -26,7 +26,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
 
-from fitrl.losses import MTSACLoss, pcgrad_backward
+from fitrl.losses import MTSACLoss, pcgrad, pcgrad_backward, write_flat_grad
 from fitrl.networks import NETWORK_PRESETS, make_actor, make_qvalue
 
 warnings.filterwarnings("ignore")
@@ -99,11 +99,20 @@ def run(args: argparse.Namespace) -> dict:
         def step():
             for o in opts:
                 o.zero_grad(set_to_none=True)
+            if kind == "mtsac":  # what SACUpdater does: fused per-task gradients, then Eq. 20
+                g = loss.task_gradients(batch)
+                write_flat_grad(pcgrad(g.actor), actor_p)
+                write_flat_grad(pcgrad(g.qvalue), critic_p)
+                loss.log_alpha.grad = g.log_alpha
+                for o in opts:
+                    o.step()
+                upd.step()
+                return
             out = loss(batch)
             if kind in ("sac", "mtsac_sum"):
                 (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
             else:
-                if kind == "mtsac":
+                if kind == "mtsac_pergroup":
                     terms = out["task_terms"].unbind(0)
                     la = [t["loss_actor"] for t in terms]
                     lq = [t["loss_qvalue"] for t in terms]
@@ -118,7 +127,7 @@ def run(args: argparse.Namespace) -> dict:
 
         return step
 
-    kinds = ["sac", "mtsac"] + (["mtsac_nosplit", "mtsac_sum"] if args.variants else [])
+    kinds = ["sac", "mtsac"] + (["mtsac_pergroup", "mtsac_nosplit", "mtsac_sum"] if args.variants else [])
     res = {}
     for kind in kinds:
         ms, med = _timeit(build(kind), args.warmup, args.iters)

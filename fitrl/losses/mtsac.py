@@ -12,7 +12,8 @@ with twin critics)::
     J_α^j    = mean_{D_j} [-log α_j (log π(ã | s) + H̄)]        (Eq. 21, H̄ = target entropy)
 
 The per-task vectors feed PCGrad (Eq. 20, :func:`fitrl.losses.pcgrad_backward`) separately for the actor
-and the critics. Scalars for a plain backward: ``loss_actor`` / ``loss_qvalue`` are the *mean over the
+and the critics; :meth:`MTSACLoss.task_gradients` returns the per-task gradients themselves, from one
+backward pass (what ``fitrl train`` uses). Scalars for a plain backward: ``loss_actor`` / ``loss_qvalue`` are the *mean over the
 tasks present* of the per-task means (the batch mean for a balanced batch, i.e. ``SACLoss``'s value, and
 what PCGrad's ``"mean"`` reduction gives when no gradients conflict); ``loss_alpha`` is the *sum* over
 tasks, so each ``log α_j`` receives exactly its own single-task SAC gradient.
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import torch
 from tensordict import LazyStackedTensorDict, TensorDict, TensorDictBase
@@ -47,7 +49,16 @@ from torchrl.objectives import SACLoss
 from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
 
-__all__ = ["MTSACLoss"]
+__all__ = ["MTSACLoss", "TaskGradients"]
+
+
+class TaskGradients(NamedTuple):
+    """Output of :meth:`MTSACLoss.task_gradients`."""
+
+    losses: TensorDictBase
+    actor: Tensor
+    qvalue: Tensor
+    log_alpha: Tensor
 
 
 class MTSACLoss(SACLoss):
@@ -292,6 +303,35 @@ class MTSACLoss(SACLoss):
             terms[j] = p
         return torch.stack(terms), terms
 
+    @torch.no_grad()
+    def _target_values(self, td_sorted: TensorDictBase, task_sorted: Tensor, a2: Tensor, lp2: Tensor) -> Tensor:
+        """Target ``y`` of Eq. 19 per sample ``[B]`` (no grad), from next actions ``a'`` and ``log π(a')``."""
+        next_td = td_sorted.get("next")
+        next_q = None
+        for p in self.target_qvalue_network_params.unbind(0):
+            with p.to_module(self.qvalue_network, preserve_module_state=False):
+                q = self._q_head(self._encode(next_td), a2)
+            next_q = q if next_q is None else torch.minimum(next_q, q)
+        # min_k(Q_k - α log π) == min_k(Q_k) - α log π
+        next_v = (next_q - self._alpha[task_sorted] * lp2).unsqueeze(-1)
+        return self.value_estimator.value_estimate(td_sorted, next_value=next_v).squeeze(-1)
+
+    def task_gradients(self, tensordict: TensorDictBase) -> "TaskGradients":
+        """The losses of :meth:`forward` and every task's gradient, from one backward pass.
+
+        Returns a :class:`TaskGradients`: ``losses`` (:meth:`forward`'s keys except ``task_terms``),
+        ``actor`` ``[n, P_actor]`` (row ``j`` = ``∂J_π^j/∂θ``), ``qvalue`` ``[n, P_critics]``
+        (``∂J_Q^j/∂φ``, both critics) and ``log_alpha`` ``[n]`` (``∂ΣJ_α/∂ log α``). Parameter order:
+        the trainable entries of ``actor_network_params`` / ``qvalue_network_params``, flattened.
+        Nothing is written to ``.grad``. With the fitrl networks and a batch holding the same number
+        of samples of every task (the per-task buffers' mini-batches), the networks run once, batched
+        over tasks (:mod:`fitrl.losses.grouped`); otherwise per task with one backward per task.
+        See :func:`fitrl.losses.task_gradients.task_gradients`.
+        """
+        from fitrl.losses.task_gradients import task_gradients
+
+        return task_gradients(self, tensordict)
+
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         """Compute the Eq. 19 / Eq. 21 losses; see the class docstring for the output keys."""
@@ -316,17 +356,8 @@ class MTSACLoss(SACLoss):
                 a2, lp2 = compute_rsample_log_prob(self._actor_dist(next_td))
             cur = [compute_rsample_log_prob(self._actor_dist(g)) for _, g, _ in groups]
 
-        # Target y (Eq. 19), no grad.
-        with torch.no_grad():
-            next_q = None
-            for p in self.target_qvalue_network_params.unbind(0):
-                with p.to_module(self.qvalue_network, preserve_module_state=False):
-                    q = self._q_head(self._encode(next_td), a2)
-                next_q = q if next_q is None else torch.minimum(next_q, q)
-            # min_k(Q_k - α log π) == min_k(Q_k) - α log π
-            next_v = (next_q - alpha[task_sorted] * lp2).unsqueeze(-1)
-            target_all = self.value_estimator.value_estimate(td_sorted, next_value=next_v)
-            targets = target_all.squeeze(-1).split([g.shape[0] for _, g, _ in groups], 0)
+        target_all = self._target_values(td_sorted, task_sorted, a2, lp2)
+        targets = target_all.split([g.shape[0] for _, g, _ in groups], 0)
 
         # Critics: one encoding per critic and group, reused for Q(s, a) and Q(s, ã).
         q_data = [[] for _ in groups]

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 import torch
 from torch import Tensor
 
-__all__ = ["pcgrad", "pcgrad_backward", "pcgrad_order"]
+__all__ = ["pcgrad", "pcgrad_backward", "pcgrad_order", "write_flat_grad"]
 
 _REDUCTIONS = ("mean", "sum")
 
@@ -142,7 +142,9 @@ def pcgrad_backward(
     the backward; needs a ``[n]`` tensor). Measured on 2 CPU cores, critic of the default network,
     4 tasks x 64: shared forward, MLP 2.2 ms batched vs 3.1 ms loop, LSTM 14.2 vs 15.2 ms; one
     sub-graph per task (``MTSACLoss`` default) MLP 3.8 vs 1.7 ms, LSTM 23 vs 7.9 ms. So the default is
-    the per-task loop over per-task sub-graphs.
+    the per-task loop over per-task sub-graphs. Faster still, for MTSACLoss with the fitrl networks:
+    :meth:`fitrl.losses.MTSACLoss.task_gradients` (all tasks' gradients from one backward pass of one
+    task-batched graph), then :func:`pcgrad` and :func:`write_flat_grad`.
 
     Args:
         losses: ``n`` per-task scalar losses.
@@ -203,12 +205,27 @@ def pcgrad_backward(
             )
         flat = torch.stack(rows)
     combined, stats = pcgrad(flat, reduction, generator, return_stats=True)
+    write_flat_grad(combined, params, accumulate)
+    return stats
+
+
+def write_flat_grad(flat: Tensor, params: Sequence[torch.nn.Parameter], accumulate: bool = True) -> None:
+    """Write a flat ``[P]`` gradient into the ``.grad`` of ``params`` (in order; adds when ``accumulate``).
+
+    Example:
+        >>> w, b = torch.nn.Parameter(torch.zeros(2, 2)), torch.nn.Parameter(torch.zeros(2))
+        >>> write_flat_grad(torch.arange(6.0), [w, b])
+        >>> b.grad
+        tensor([4., 5.])
+    """
+    total = sum(p.numel() for p in params)
+    if flat.ndim != 1 or flat.numel() != total:
+        raise ValueError(f"flat gradient shape {tuple(flat.shape)}: expected [{total}] for these params")
     offset = 0
     for p in params:
-        g = combined[offset : offset + p.numel()].view_as(p)
+        g = flat[offset : offset + p.numel()].view_as(p)
         offset += p.numel()
         if accumulate and p.grad is not None:
             p.grad.add_(g)
         else:
             p.grad = g.clone()
-    return stats

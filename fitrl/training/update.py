@@ -2,10 +2,11 @@
 
 ::
 
-    out = loss(batch)                                  # B_1 … B_n, one mini-batch per task (Eq. 19)
-    PCGrad(actor terms) -> actor .grad                 # Eq. 20, separately for the actor …
-    PCGrad(critic terms) -> critic .grad               # … and for the twin critics
-    loss_alpha.backward()                              # Eq. 21, each log α_j its own gradient
+    g = loss.task_gradients(batch)                     # B_1 … B_n, one mini-batch per task (Eq. 19);
+                                                       # all per-task gradients from one backward pass
+    PCGrad(g.actor) -> actor .grad                     # Eq. 20, separately for the actor …
+    PCGrad(g.qvalue) -> critic .grad                   # … and for the twin critics
+    g.log_alpha -> log α .grad                         # Eq. 21, each log α_j its own gradient
     Adam steps (all backward passes first), SoftUpdate(τ)
 
 Without PCGrad (one task, or ``pcgrad=False``) the three scalar losses are summed and back-propagated
@@ -21,7 +22,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.objectives import SoftUpdate
 
-from fitrl.losses import MTSACLoss, pcgrad_backward
+from fitrl.losses import MTSACLoss, pcgrad, write_flat_grad
 
 __all__ = ["SACUpdater"]
 
@@ -70,20 +71,24 @@ class SACUpdater:
 
     def update(self, batch: TensorDictBase) -> torch.Tensor:
         """One gradient step on a flat batch (``"task_id"`` per row); returns detached stats."""
-        out = self.loss(batch)
         for opt in (self.opt_actor, self.opt_critic, self.opt_alpha):
             opt.zero_grad(set_to_none=True)
         train_actor = self.updates >= self.critic_warmup_updates
         conf_a = conf_q = self._zero
-        if self.use_pcgrad:
-            terms = out["task_terms"].unbind(0)
+        if self.use_pcgrad:  # per-task gradients from one backward pass, then Eq. 20 per network
+            g = self.loss.task_gradients(batch)
+            out = g.losses
             if train_actor:
-                conf_a = pcgrad_backward([t["loss_actor"] for t in terms], self.actor_params,
-                                         self.pcgrad_reduction, self.generator)["conflict_frac"]
-            conf_q = pcgrad_backward([t["loss_qvalue"] for t in terms], self.critic_params,
-                                     self.pcgrad_reduction, self.generator)["conflict_frac"]
-            out["loss_alpha"].backward()
+                combined, stats = pcgrad(g.actor, self.pcgrad_reduction, self.generator, return_stats=True)
+                write_flat_grad(combined, self.actor_params, accumulate=False)
+                conf_a = stats["conflict_frac"]
+            combined, stats = pcgrad(g.qvalue, self.pcgrad_reduction, self.generator, return_stats=True)
+            write_flat_grad(combined, self.critic_params, accumulate=False)
+            conf_q = stats["conflict_frac"]
+            if isinstance(self.loss.log_alpha, torch.nn.Parameter):
+                self.loss.log_alpha.grad = g.log_alpha.clone()
         else:
+            out = self.loss(batch)
             total = out["loss_qvalue"] + out["loss_alpha"]
             if train_actor:
                 total = total + out["loss_actor"]

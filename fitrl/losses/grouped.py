@@ -1,0 +1,109 @@
+"""Group-batched forward passes of the fitrl networks, for per-task gradients in one backward pass.
+
+PCGrad (Eq. 20) needs one gradient per task. Running each network once per task and back-propagating
+each task's loss on its own costs ``n`` times the kernel launches of one batched pass, which at the
+default network size (2-layer LSTM-32) is most of the update's time. Here the parameters get leading
+*group* dimensions instead: ``W.expand(n, *W.shape)`` is a view, every task's samples meet their own
+slice ``W[j]`` in one batched matmul, and ``torch.autograd.grad(total, W_expanded)`` returns all ``n``
+per-task gradients ``[n, *W.shape]`` from a single backward pass (same FLOPs as one pass over the
+whole batch). The twin critics add a second group dimension ``[2, n, ...]``, as TorchRL's vmapped
+critic ensembles do.
+
+The modules' own parameters are read through attribute access, so call these inside a
+``params.to_module(module)`` context holding the grouped tensors. ``nn.LSTM`` itself cannot take
+grouped weights (no vmap rule either): :func:`grouped_lstm_last` re-implements its recurrence (PyTorch's
+gate order i, f, g, o; equal to ``nn.LSTM`` to float rounding, tested).
+
+Shapes: parameters ``[*G, *shape]``; inputs ``[*G', b, ...]`` with ``G'`` broadcastable to ``G``.
+
+Example:
+    >>> import torch
+    >>> lin = torch.nn.Linear(3, 2)
+    >>> w = torch.stack([lin.weight, 2 * lin.weight]); b = torch.stack([lin.bias, lin.bias])
+    >>> y = grouped_linear(torch.ones(2, 5, 3), w, b)
+    >>> y.shape, bool(torch.allclose(y[0], lin(torch.ones(5, 3))))
+    (torch.Size([2, 5, 2]), True)
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor, nn
+
+__all__ = ["grouped_linear", "grouped_lstm_last", "grouped_mlp", "grouped_encoder", "supports_grouped"]
+
+
+def grouped_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
+    """``x @ W^T + b`` with ``x [*G', b, in]``, ``W [*G, out, in]``, ``b [*G, out]``."""
+    y = torch.matmul(x, weight.transpose(-1, -2))
+    return y if bias is None else y + bias.unsqueeze(-2)
+
+
+def grouped_lstm_last(x: Tensor, lstm: nn.LSTM) -> Tensor:
+    """Last time step's output of ``lstm`` (batch_first) on ``x [*G', b, T, D]`` -> ``[*G, b, H]``."""
+    if lstm.bidirectional or lstm.proj_size or not lstm.batch_first or not lstm.bias:
+        raise ValueError("grouped_lstm_last supports unidirectional batch_first LSTMs with biases, "
+                         "without projections")
+    inp = x
+    h = None
+    for layer in range(lstm.num_layers):
+        w_ih = getattr(lstm, f"weight_ih_l{layer}")
+        w_hh = getattr(lstm, f"weight_hh_l{layer}")
+        bias = getattr(lstm, f"bias_ih_l{layer}") + getattr(lstm, f"bias_hh_l{layer}")
+        b, t_len, d = inp.shape[-3:]
+        xi = grouped_linear(inp.reshape(*inp.shape[:-3], b * t_len, d), w_ih, bias)
+        xi = xi.reshape(*xi.shape[:-2], b, t_len, xi.shape[-1])  # [*G, b, T, 4H]
+        w_hh_t = w_hh.transpose(-1, -2)
+        h = c = None
+        outs = []
+        for x_t in xi.unbind(-2):  # unbind: one backward node, not a zero-filled copy per step
+            gates = x_t if h is None else x_t + torch.matmul(h, w_hh_t)
+            i, f, g, o = gates.chunk(4, -1)
+            i, f, o, g = torch.sigmoid(i), torch.sigmoid(f), torch.sigmoid(o), torch.tanh(g)
+            c = i * g if c is None else f * c + i * g
+            h = o * torch.tanh(c)
+            if layer < lstm.num_layers - 1:
+                outs.append(h)
+        if layer < lstm.num_layers - 1:
+            inp = torch.stack(outs, -2)
+    return h
+
+
+def grouped_mlp(x: Tensor, mlp: nn.Sequential) -> Tensor:
+    """A ``Linear`` / ``ReLU`` stack (e.g. ``torchrl.modules.MLP``) with grouped weights."""
+    for layer in mlp:
+        if isinstance(layer, nn.Linear):
+            x = grouped_linear(x, layer.weight, layer.bias)
+        elif isinstance(layer, nn.ReLU):
+            x = torch.relu(x)
+        else:
+            raise ValueError(f"grouped_mlp: unsupported layer {type(layer).__name__}")
+    return x
+
+
+def grouped_encoder(observation: Tensor, encoder: nn.Module) -> Tensor:
+    """:class:`fitrl.networks.StackEncoder` on ``[*G', b, m, D]`` -> ``[*G, b, features]``."""
+    if encoder.lstm is None:
+        return observation.flatten(-2)
+    return grouped_lstm_last(observation, encoder.lstm)
+
+
+def supports_grouped(module: nn.Module) -> bool:
+    """True if every layer under ``module`` is one this file knows (LSTM, Linear, ReLU, containers)."""
+    from tensordict.nn import NormalParamExtractor
+    from tensordict.nn.utils import biased_softplus
+    from torchrl.modules import MLP
+
+    from fitrl.networks import QNet, StackEncoder, _ActorNet
+
+    known = (nn.LSTM, nn.Linear, nn.ReLU, MLP, StackEncoder, QNet, _ActorNet, NormalParamExtractor,
+             biased_softplus)
+    for m in module.modules():
+        if not isinstance(m, known):
+            return False
+        if isinstance(m, nn.LSTM):
+            if m.bidirectional or m.proj_size or not m.batch_first or not m.bias:
+                return False
+        if isinstance(m, MLP) and not all(isinstance(x, (nn.Linear, nn.ReLU)) for x in m):
+            return False
+    return True
