@@ -42,10 +42,11 @@ EXTRACTORS = ("lstm", "mlp")
 
 #: Named network sizes. ``batch_per_task`` is the mini-batch drawn from each task's buffer per update
 #: (paper: 256). Measured with benchmarks/bench_learner.py (4 tasks, obs (5, 40), action 10, 2 CPU
-#: cores, MTSACLoss + PCGrad + Adam + SoftUpdate, ms per update):
-#: ``default`` (2-layer LSTM-32, heads 128x128, 4x64) ≈ 35 ms, within the ≤ 40 ms budget while keeping
-#: the paper's 2-layer LSTM; ``paper`` (LSTM-128, heads 256x256, 4x256) ≈ 250 ms; ``tiny`` is for CI.
-#: Other settings under 40 ms: flattened-stack MLP 256x256 at 4x256 ≈ 35 ms, 1-layer LSTM-32 ≈ 26 ms.
+#: cores, MTSACLoss.task_gradients + PCGrad + Adam + SoftUpdate, ms per update, 2026-12-15):
+#: ``default`` (2-layer LSTM-32, heads 128x128, 4x64) ≈ 24 ms with 1 thread (TorchRL SACLoss on the same
+#: nets and batch: 24 ms), within the ≤ 40 ms budget while keeping the paper's 2-layer LSTM; ``paper``
+#: (LSTM-128, heads 256x256, 4x256) ≈ 225 ms; ``tiny`` is for CI. Earlier, with one backward per task
+#: (≈ 35 ms default): flattened-stack MLP 256x256 at 4x256 ≈ 35 ms, 1-layer LSTM-32 ≈ 26 ms.
 NETWORK_PRESETS: dict[str, dict[str, Any]] = {
     "default": {
         "extractor": "lstm",
@@ -176,14 +177,18 @@ class QNet(nn.Module):
         torch.Size([4, 1])
     """
 
-    def __init__(self, encoder: StackEncoder, action_dim: int, mlp_hidden: Sequence[int]) -> None:
+    def __init__(self, encoder: StackEncoder, action_dim: int, mlp_hidden: Sequence[int],
+                 layer_norm: bool = False) -> None:
         super().__init__()
         self.encoder = encoder
+        norm = ({"norm_class": nn.LayerNorm, "norm_kwargs": [{"normalized_shape": h} for h in mlp_hidden]}
+                if layer_norm and mlp_hidden else {})
         self.head = MLP(
             in_features=encoder.out_features + action_dim,
             out_features=1,
             num_cells=list(mlp_hidden),
             activation_class=nn.ReLU,
+            **norm,
         )
 
     def encode(self, observation: Tensor) -> Tensor:
@@ -255,13 +260,15 @@ def make_qvalue(
     lstm_hidden: int = 32,
     lstm_layers: int = 2,
     mlp_hidden: Sequence[int] = (256, 256),
+    layer_norm: bool = False,
     observation_key: str = "observation",
     action_key: str = "action",
 ) -> ValueOperator:
     """Build one critic ``Q(s, a)``: in_keys ``[observation, action]``, out ``"state_action_value"``.
 
     The wrapped module is a :class:`QNet` (``critic.module``), whose encoder can be run once per state
-    and reused for several actions.
+    and reused for several actions. ``layer_norm`` puts a ``LayerNorm`` after each hidden layer of the
+    head (before the ReLU), as in RLPD (Ball et al. 2023), against critic divergence.
 
     Example:
         >>> from tensordict import TensorDict
@@ -275,7 +282,7 @@ def make_qvalue(
     )
     encoder = StackEncoder(obs_shape, extractor, lstm_hidden=lstm_hidden, lstm_layers=lstm_layers)
     return ValueOperator(
-        QNet(encoder, action_dim, mlp_hidden),
+        QNet(encoder, action_dim, mlp_hidden, layer_norm=bool(layer_norm)),
         in_keys=[observation_key, action_key],
         out_keys=["state_action_value"],
     )

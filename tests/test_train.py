@@ -192,3 +192,16 @@ def test_buffers_with_an_empty_task_round_trip(tmp_path):
     save_task_buffers(rbs, tmp_path / "saved")
     back = load_task_buffers(tmp_path / "saved", scratch_dir=tmp_path / "live2")
     assert buffer_counts(back) == [3, 0, 1]
+
+
+def test_gain_profile_benchmark_reads_a_run(tiny_run):
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    from gain_profile import profile
+
+    run, _ = tiny_run
+    res = profile(str(run), "final", "T1", episodes=2, seed=0)
+    assert sum(v["count"] for v in res["outcomes"].values()) == 2
+    for v in res["outcomes"].values():
+        assert v["by_depth"] and all(b["steps"] > 0 and b["k_Fz"] >= 0 for b in v["by_depth"])
