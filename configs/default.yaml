@@ -34,6 +34,7 @@ network:
   preset: default      # fitrl.networks.NETWORK_PRESETS: default | paper | tiny
   batch_per_task: null # null: the preset's
   min_scale: 1.0e-4
+  critic_layer_norm: false  # LayerNorm after each hidden layer of the critic heads (RLPD)
 
 loss:
   gamma: 0.99

@@ -243,6 +243,8 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     if n.batch_per_task is not None:
         _int("network.batch_per_task", n.batch_per_task, 1)
     _num("network.min_scale", n.min_scale, 0.0, open_lo=True)
+    if not isinstance(n.critic_layer_norm, bool):
+        raise ConfigError(f"network.critic_layer_norm={n.critic_layer_norm!r}: expected true or false")
     lo = cfg.loss
     _num("loss.gamma", lo.gamma, 0.0, 1.0)
     _num("loss.tau", lo.tau, 0.0, 1.0, open_lo=True)

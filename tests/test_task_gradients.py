@@ -120,3 +120,23 @@ def test_updater_step_equals_pcgrad_backward_per_task(fixed_noise):  # noqa: F81
     for p1, p2 in zip(_params(mt.actor_network_params) + _params(mt.qvalue_network_params) + [mt.log_alpha],
                       a_p + q_p + [ref.log_alpha]):
         _close(p1, p2)
+
+
+def test_fused_with_layer_norm_critics(fixed_noise):  # noqa: F811
+    from test_mtsac_loss import A, NET, OBS
+
+    from fitrl.networks import make_actor, make_qvalue
+
+    torch.manual_seed(0)
+    actor = make_actor(OBS, A, **NET)
+    qs = [make_qvalue(OBS, A, layer_norm=True, **NET) for _ in range(2)]
+    assert any(isinstance(m, torch.nn.LayerNorm) for m in qs[0].modules())
+    mt = _mtsac(actor, qs, num_tasks=2)
+    assert can_group(mt)
+    td = _batch([0, 1, 1, 0, 0, 1])
+    torch.manual_seed(0)
+    fused = mt.task_gradients(td.clone())
+    torch.manual_seed(0)
+    ref = _fallback(mt, td.clone())
+    _close(fused.qvalue, ref.qvalue)
+    _close(fused.actor, ref.actor)

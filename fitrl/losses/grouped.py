@@ -70,12 +70,18 @@ def grouped_lstm_last(x: Tensor, lstm: nn.LSTM) -> Tensor:
 
 
 def grouped_mlp(x: Tensor, mlp: nn.Sequential) -> Tensor:
-    """A ``Linear`` / ``ReLU`` stack (e.g. ``torchrl.modules.MLP``) with grouped weights."""
+    """A ``Linear`` / ``LayerNorm`` (last dim) / ``ReLU`` stack (e.g. ``torchrl.modules.MLP``), grouped."""
     for layer in mlp:
         if isinstance(layer, nn.Linear):
             x = grouped_linear(x, layer.weight, layer.bias)
         elif isinstance(layer, nn.ReLU):
             x = torch.relu(x)
+        elif isinstance(layer, nn.LayerNorm):
+            x = torch.nn.functional.layer_norm(x, layer.normalized_shape, None, None, layer.eps)
+            if layer.weight is not None:
+                x = x * layer.weight.unsqueeze(-2)
+            if layer.bias is not None:
+                x = x + layer.bias.unsqueeze(-2)
         else:
             raise ValueError(f"grouped_mlp: unsupported layer {type(layer).__name__}")
     return x
@@ -96,7 +102,7 @@ def supports_grouped(module: nn.Module) -> bool:
 
     from fitrl.networks import QNet, StackEncoder, _ActorNet
 
-    known = (nn.LSTM, nn.Linear, nn.ReLU, MLP, StackEncoder, QNet, _ActorNet, NormalParamExtractor,
+    known = (nn.LSTM, nn.Linear, nn.ReLU, nn.LayerNorm, MLP, StackEncoder, QNet, _ActorNet, NormalParamExtractor,
              biased_softplus)
     for m in module.modules():
         if not isinstance(m, known):
@@ -104,6 +110,8 @@ def supports_grouped(module: nn.Module) -> bool:
         if isinstance(m, nn.LSTM):
             if m.bidirectional or m.proj_size or not m.batch_first or not m.bias:
                 return False
-        if isinstance(m, MLP) and not all(isinstance(x, (nn.Linear, nn.ReLU)) for x in m):
+        if isinstance(m, nn.LayerNorm) and len(m.normalized_shape) != 1:
+            return False
+        if isinstance(m, MLP) and not all(isinstance(x, (nn.Linear, nn.ReLU, nn.LayerNorm)) for x in m):
             return False
     return True

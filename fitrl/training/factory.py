@@ -136,7 +136,8 @@ def make_networks(cfg: DictConfig, obs_shape: Sequence[int], action_dim: int):
     kw = {**net_kwargs(cfg)}
     kw["mlp_hidden"] = tuple(kw["mlp_hidden"])
     actor = make_actor(tuple(obs_shape), action_dim, min_scale=float(cfg.network.min_scale), **kw)
-    qs = [make_qvalue(tuple(obs_shape), action_dim, **kw) for _ in range(2)]
+    qs = [make_qvalue(tuple(obs_shape), action_dim, layer_norm=bool(cfg.network.critic_layer_norm), **kw)
+          for _ in range(2)]
     return actor, qs
 
 
