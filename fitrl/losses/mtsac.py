@@ -261,15 +261,19 @@ class MTSACLoss(SACLoss):
         return self.qvalue_network(td).get(self.tensor_keys.state_action_value).squeeze(-1)
 
     # ------------------------------------------------------------ forward
-    def _groups(self, td: TensorDictBase, task: Tensor):
-        """Group the flat batch by task: (td_sorted, task_sorted, [(j, td_j, task_j)], perm, counts)."""
+    def _task_counts(self, task: Tensor) -> Tensor:
+        """Samples per task ``[n]``; an error for an empty batch or an id outside ``[0, n)``."""
         n = self.num_tasks
         if task.numel() == 0:
             raise ValueError("empty batch: expected at least one sample")
         lo, hi = task.aminmax()
         if lo < 0 or hi >= n:
             raise ValueError(f"task ids must lie in [0, {n}); got min {int(lo)}, max {int(hi)}")
-        counts = torch.bincount(task, minlength=n)
+        return torch.bincount(task, minlength=n)
+
+    def _groups(self, td: TensorDictBase, task: Tensor):
+        """Group the flat batch by task: (td_sorted, task_sorted, [(j, td_j, task_j)], perm, counts)."""
+        counts = self._task_counts(task)
         if not self.split_tasks:
             td = td.clone(False)
             return td, task, [(None, td, task)], None, counts

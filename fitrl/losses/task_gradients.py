@@ -94,12 +94,7 @@ def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients
     td = tensordict.reshape(-1) if tensordict.ndim != 1 else tensordict
     n = loss.num_tasks
     task = td.get(keys.task_id).reshape(td.shape[0]).long()
-    if task.numel() == 0:
-        raise ValueError("empty batch: expected at least one sample")
-    lo, hi = task.aminmax()
-    if lo < 0 or hi >= n:
-        raise ValueError(f"task ids must lie in [0, {n}); got min {int(lo)}, max {int(hi)}")
-    counts = torch.bincount(task, minlength=n)
+    counts = loss._task_counts(task)
     b = task.numel() // n
     if not can_group(loss) or task.numel() != b * n or bool((counts != b).any()):
         return _fallback(loss, tensordict)
