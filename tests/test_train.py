@@ -143,6 +143,8 @@ def test_actor_average_is_evaluated_kept_and_resumed(tmp_path):
     ("nope=1", "unknown config key 'nope'"),
     ("loss.nope=1", "unknown config key 'loss.nope'"),
     ("actor_average.tau=1.5", "actor_average.tau=1.5"),
+    ("network.critic_layer_norm=maybe", "network.critic_layer_norm='maybe'"),
+    ("eval.online_too=3", "eval.online_too=3"),
 ])
 def test_bad_config_is_a_clear_error(tmp_path, override, match):
     run = tmp_path / "bad"
