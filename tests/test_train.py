@@ -121,7 +121,7 @@ def test_actor_average_is_evaluated_kept_and_resumed(tmp_path):
     run_train([*common, "total_steps=96"], config="tiny", run_dir=str(run), **QUIET)
     ck = load_checkpoint(run)
     assert ck["actor_average"]["updates"] == ck["updates"] > 0
-    avg = ck["actor_average"]["module"]
+    avg = {k[len("module."):]: v for k, v in ck["actor_average"]["averaged"].items() if k.startswith("module.")}
     kept = torch.load(run / "actor.pt", weights_only=True)  # the exported actor is the average …
     assert all(torch.equal(kept[k], v) for k, v in avg.items())
     online = [v for k, v in ck["loss"].items() if k.startswith("actor_network_params.")]

@@ -5,14 +5,16 @@ apart 5k steps apart) while its critic keeps learning. Averaging the actor's wei
 trajectory (Polyak & Juditsky 1992; for deep RL, Nikishin et al. 2018, "Improving stability in deep
 reinforcement learning with weight averaging") smooths that out without touching the learning itself:
 the *online* actor still collects data and receives the gradients; the average only is evaluated,
-kept as the best / final actor and distilled. After every update::
+kept as the best / final actor and distilled. A thin wrapper over PyTorch's
+:class:`torch.optim.swa_utils.AveragedModel` with its EMA rule; after every update::
 
-    θ̄ ← (1 - τ) θ̄ + τ θ          (horizon ≈ 1/τ updates)
+    θ̄ ← (1 - τ) θ̄ + τ θ          (horizon ≈ 1/τ updates; the first update copies θ)
 
 Example:
     >>> import torch
     >>> net = torch.nn.Linear(2, 1)
     >>> avg = ActorAverage(net, tau=0.5)
+    >>> avg.update()                      # first update: a copy
     >>> with torch.no_grad():
     ...     _ = net.weight.add_(2.0)
     >>> avg.update()
@@ -22,10 +24,10 @@ Example:
 
 from __future__ import annotations
 
-import copy
 from typing import Any
 
 import torch
+from torch.optim.swa_utils import AveragedModel, get_ema_multi_avg_fn
 
 __all__ = ["ActorAverage"]
 
@@ -43,22 +45,25 @@ class ActorAverage:
             raise ValueError(f"tau={tau!r}: expected a float in (0, 1]")
         self.tau = float(tau)
         self.online = online
-        self.module = copy.deepcopy(online)
-        self.module.requires_grad_(False)
-        self._src = [p for p in online.parameters()]
-        self._dst = [p for p in self.module.parameters()]
-        self.updates = 0
+        self._avg = AveragedModel(online, multi_avg_fn=get_ema_multi_avg_fn(1.0 - self.tau), use_buffers=False)
+        self._avg.requires_grad_(False)
 
-    @torch.no_grad()
+    @property
+    def module(self) -> torch.nn.Module:
+        """The averaged network (the online one's architecture and ``state_dict`` keys)."""
+        return self._avg.module
+
+    @property
+    def updates(self) -> int:
+        return int(self._avg.n_averaged)
+
     def update(self) -> None:
         """One averaging step (call after each optimiser step)."""
-        torch._foreach_lerp_(self._dst, self._src, self.tau)
-        self.updates += 1
+        self._avg.update_parameters(self.online)
 
     def state_dict(self) -> dict[str, Any]:
-        return {"module": {k: v.detach().clone() for k, v in self.module.state_dict().items()},
-                "tau": self.tau, "updates": self.updates}
+        return {"averaged": {k: v.detach().clone() for k, v in self._avg.state_dict().items()}, "tau": self.tau,
+                "updates": self.updates}
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.module.load_state_dict(state["module"])
-        self.updates = int(state["updates"])
+        self._avg.load_state_dict(state["averaged"])
