@@ -1,10 +1,12 @@
 """Learner-update benchmark: TorchRL ``SACLoss`` vs ``MTSACLoss`` + PCGrad on the same nets and batch.
 
 (a) ``sac``:    SACLoss, one summed backward, Adam, SoftUpdate.
-(b) ``mtsac``:  MTSACLoss (per-task α, Eq. 21) + PCGrad (Eq. 20) separately over the actor's and the
-                critics' per-task losses (Eq. 19), Adam, SoftUpdate.
-Optional (``--variants``): ``mtsac_nosplit`` (one forward on the whole batch, PCGrad from the stacked
-per-task vector) and ``mtsac_sum`` (MTSACLoss, plain summed backward, no PCGrad).
+(b) ``mtsac``:  ``fitrl.training.update.SACUpdater`` as ``fitrl train`` runs it: MTSACLoss.task_gradients
+                (per-task α, Eq. 21; all per-task gradients of Eq. 19 from one backward pass), PCGrad
+                (Eq. 20) separately for the actor and the critics, Adam, SoftUpdate.
+Optional (``--variants``): ``mtsac_pergroup`` (the previous path: per-task sub-graphs, one
+``autograd.grad`` per task), ``mtsac_nosplit`` (one forward on the whole batch, PCGrad from the
+stacked per-task vector) and ``mtsac_sum`` (MTSACLoss, plain summed backward, no PCGrad).
 
 Prints one JSON object: ms per update (mean and median over ``--iters`` updates after ``--warmup``),
 updates/s and the ratio ``mtsac / sac``. Example::
@@ -26,8 +28,9 @@ import torch
 from tensordict import TensorDict
 from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
 
-from fitrl.losses import MTSACLoss, pcgrad, pcgrad_backward, write_flat_grad
+from fitrl.losses import MTSACLoss, pcgrad_backward
 from fitrl.networks import NETWORK_PRESETS, make_actor, make_qvalue
+from fitrl.training.update import SACUpdater
 
 warnings.filterwarnings("ignore")
 
@@ -88,6 +91,9 @@ def run(args: argparse.Namespace) -> dict:
         else:
             loss = MTSACLoss(act, q, num_tasks=n_tasks, split_tasks=kind != "mtsac_nosplit")
         loss.make_value_estimator(ValueEstimators.TD0, gamma=0.99)
+        if kind == "mtsac":  # exactly what fitrl train runs (fused per-task gradients, Eq. 20, Adam, τ)
+            updater = SACUpdater(loss, pcgrad=True, tau=0.005)
+            return lambda: updater.update(batch)
         actor_p = _params(loss.actor_network_params)
         critic_p = _params(loss.qvalue_network_params)
         opt_a = torch.optim.Adam(actor_p, lr=3e-4)
@@ -99,15 +105,6 @@ def run(args: argparse.Namespace) -> dict:
         def step():
             for o in opts:
                 o.zero_grad(set_to_none=True)
-            if kind == "mtsac":  # what SACUpdater does: fused per-task gradients, then Eq. 20
-                g = loss.task_gradients(batch)
-                write_flat_grad(pcgrad(g.actor), actor_p)
-                write_flat_grad(pcgrad(g.qvalue), critic_p)
-                loss.log_alpha.grad = g.log_alpha
-                for o in opts:
-                    o.step()
-                upd.step()
-                return
             out = loss(batch)
             if kind in ("sac", "mtsac_sum"):
                 (out["loss_actor"] + out["loss_qvalue"] + out["loss_alpha"]).backward()
