@@ -5,13 +5,16 @@ no policy sees; the learned policy gets the robot's depth estimate in s̄_t): k_
 the peg is less than ``switch`` deep (soft landing on the chamfer and rim), ``inside`` below it (fast
 insertion against the interference force), every other gain at k̂. It shows what a depth-dependent
 gain schedule inside ``controller.residual_fraction`` can reach, i.e. whether the ≥ 95 % target is
-in the action space at all. Prints JSON::
+in the action space at all. ``--depth observed`` switches on the robot's own depth estimate
+(``("robot", "depth_est")``, from the flange height, in s̄_t) instead, over a range of switch depths:
+whether the schedule is reachable from what the policy sees (the estimate includes the cup's
+compression, so the switch lies deeper). Prints JSON::
 
-    {"variation", "trials", "seed", "settings": [{"residual_fraction", "k_Fz_entry", "k_Fz_inside",
-     "switch_mm", "per_task": {T: {"success", "failures": {name: count}, "mean_steps"}},
+    {"variation", "trials", "seed", "depth", "settings": [{"residual_fraction", "k_Fz_entry",
+     "k_Fz_inside", "switch_mm", "per_task": {T: {"success", "failures": {name: count}, "mean_steps"}},
      "worst_task_success"}], "seconds"}
 
-Usage: python benchmarks/oracle_schedule.py --trials 50
+Usage: python benchmarks/oracle_schedule.py --trials 50 [--depth observed]
 """
 
 from __future__ import annotations
@@ -42,6 +45,9 @@ SETTINGS = [
     (0.4, 1.2e-5, 1.2e-5, 0.2),
     (0.4, 0.0, 0.0, 0.2),
 ]
+#: --depth observed: the bang-bang schedule over switch depths of the robot's estimate (mm)
+OBSERVED_SETTINGS = [(0.4, 1.2e-5, 0.0, d) for d in (0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.5)]
+DEPTH_KEYS = {"true": ("privileged", "depth"), "observed": ("robot", "depth_est")}
 
 
 def action_for(k_fz: float, fraction: float) -> float:
@@ -55,7 +61,7 @@ def action_for(k_fz: float, fraction: float) -> float:
 
 
 def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: float, trials: int, seed: int,
-                variation: VariationConfig) -> dict:
+                variation: VariationConfig, depth_key=DEPTH_KEYS["true"]) -> dict:
     jobs = [(j, k) for j in range(len(tasks)) for k in range(trials)]
     env = make_agent_env(tasks, len(jobs), controller=FVFCController(residual_fraction=fraction), vision="analytic",
                          variation=variation, slot_tasks=[j for j, _ in jobs], seed=seed)
@@ -63,7 +69,7 @@ def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: 
     adim = env.action_spec.shape[-1]
 
     def policy(td):
-        depth = td["privileged", "depth"].reshape(-1)
+        depth = td[depth_key].reshape(-1)
         a = torch.zeros(depth.shape[0], adim)
         a[:, KFZ] = torch.where(depth < switch_mm * 1e-3, a_entry, a_inside)
         td.set("action", a)
@@ -89,13 +95,18 @@ def main() -> None:
     p.add_argument("--trials", type=int, default=50)
     p.add_argument("--seed", type=int, default=9)
     p.add_argument("--variation", default="realistic")
+    p.add_argument("--depth", choices=sorted(DEPTH_KEYS), default="true",
+                   help="switch on the true depth (privileged) or on the robot's estimate (observed)")
     args = p.parse_args()
     torch.set_num_threads(1)
     t0 = time.time()
     tasks = decompose_fit_range(FitRange())
     var = VariationConfig.from_name(args.variation)
-    rows = [run_setting(tasks, *s, trials=args.trials, seed=args.seed, variation=var) for s in SETTINGS]
-    print(json.dumps({"variation": args.variation, "trials": args.trials, "seed": args.seed, "settings": rows,
+    settings = SETTINGS if args.depth == "true" else OBSERVED_SETTINGS
+    rows = [run_setting(tasks, *s, trials=args.trials, seed=args.seed, variation=var, depth_key=DEPTH_KEYS[args.depth])
+            for s in settings]
+    print(json.dumps({"variation": args.variation, "trials": args.trials, "seed": args.seed, "depth": args.depth,
+                      "settings": rows,
                       "seconds": round(time.time() - t0, 1)}, indent=1))
 
 

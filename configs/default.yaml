@@ -9,7 +9,7 @@ tasks: [T1, T2, T3, T4]  # task set of mtsac; the evaluation set of dr
 task: T1               # the single training task of sac / mdrl
 seed: 0
 total_steps: 60000     # (run control) collected env transitions (sized for make run's 60-minute budget)
-warmup_steps: 2000     # first transitions collected with the k-hat policy (a = 0 + noise), no updates
+warmup_steps: 8000     # first transitions collected with the warm-up policy (collection.warmup_policy), no updates
 utd: 0.5               # updates per collected transition (paper: 1; configs/paper.yaml)
 threads: 1             # (run control) torch.set_num_threads; 1 measured fastest in the loop (39 ms/update vs 132 ms with 2 + OMP PASSIVE, 37 ms with 2 + ACTIVE on an idle machine, far worse ACTIVE under load)
 
@@ -66,6 +66,11 @@ collection:
   frames_per_env: 2    # parallel: k, frames_per_batch = N * k
   parallel_tasks: round_robin  # parallel: round_robin (fixed slots) | selector (re-pick at reset)
   warmup_noise: 0.1    # std of the Gaussian action noise around a = 0 (k-hat) during warm-up
+  warmup_policy: two_phase  # two_phase (fitrl.training.warmup: random soft-rim / stiff-inside k_Fz schedules) | noise (k-hat + noise)
+  warmup_two_phase:    # two_phase: per-episode ranges, action units / mm of the robot's depth estimate
+    entry: [0.5, 1.0]  # a_Fz until the switch (soft landing: k_Fz 0.9e-5..1.2e-5)
+    inside: [-1.0, -0.5]  # a_Fz after it (stiff push: k_Fz 0..3e-6)
+    switch_mm: [0.4, 1.2]
 
 eval:                  # (run control) deterministic evaluation on the training tasks
   interval: 5000       # env steps; 0 = only at the end

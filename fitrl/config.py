@@ -187,6 +187,7 @@ def task_names(cfg: DictConfig) -> list[str]:
 def validate_config(cfg: DictConfig) -> DictConfig:
     """Check every value (names the key, the value and what is allowed); returns ``cfg``."""
     from fitrl.collectors.task_selector import TASK_SELECTOR_MODES
+    from fitrl.training.warmup import WARMUP_POLICIES
     from fitrl.networks import NETWORK_PRESETS
     from fitrl.transforms.controller import ACTION_MAPS
 
@@ -276,6 +277,15 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     _int("collection.frames_per_env", co.frames_per_env, 1)
     _choice("collection.parallel_tasks", co.parallel_tasks, PARALLEL_TASKS)
     _num("collection.warmup_noise", co.warmup_noise, 0.0)
+    _choice("collection.warmup_policy", co.warmup_policy, WARMUP_POLICIES)
+    tp = co.warmup_two_phase
+    for k, lo_, hi_ in (("entry", -1.0, 1.0), ("inside", -1.0, 1.0), ("switch_mm", 0.0, float("inf"))):
+        v = tp[k]
+        if (not isinstance(v, (list, ListConfig)) or len(v) != 2
+                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+                or not lo_ <= v[0] <= v[1] <= hi_):
+            raise ConfigError(f"collection.warmup_two_phase.{k}={to_container(v) if isinstance(v, ListConfig) else v!r}: "
+                              f"expected [low, high] with {lo_} <= low <= high <= {hi_}")
     e = cfg.eval
     _int("eval.interval", e.interval, 0)
     _int("eval.trials", e.trials, 0)

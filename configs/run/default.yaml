@@ -19,7 +19,7 @@ baselines:               # learned baselines (DR gets the MTRL env-step budget u
   mdrl:                  # paired as in the paper: T1 policy for interference, T4 for clearance
     enabled: true
     tasks: [T1, T4]
-    overrides: [total_steps=10000, utd=0.25]
+    overrides: [total_steps=10000, warmup_steps=2000, utd=0.25]  # 8k steps of learning, as MDRL had before the 8k warm-up
   strl:                  # FVFC-STRL, one policy per subtask (off by default: 4 more runs)
     enabled: false
     tasks: [T1, T2, T3, T4]

@@ -38,6 +38,7 @@ from fitrl.methods import method_spec
 from fitrl.networks import make_actor, make_qvalue, network_kwargs
 from fitrl.training.schedule import CollectionPolicy
 from fitrl.training.update import SACUpdater
+from fitrl.training.warmup import TwoPhaseWarmup
 from fitrl.transforms.controller import DEFAULT_K_HAT, FVFCController
 
 __all__ = [
@@ -182,6 +183,16 @@ def collection_envs(cfg: DictConfig, setup: TaskSetup) -> tuple[int, list[int], 
         return 1, [0], True
     num = int(cfg.collection.num_envs)
     return num, [i % n for i in range(num)], cfg.collection.parallel_tasks == "selector" and n > 1
+
+
+def make_warmup(cfg: DictConfig, action_dim: int, generator: torch.Generator) -> TwoPhaseWarmup | None:
+    """The warm-up behaviour of ``collection.warmup_policy`` (``None``: k̂ + ``warmup_noise``)."""
+    co = cfg.collection
+    if co.warmup_policy == "noise" or action_dim == 0:
+        return None
+    tp = co.warmup_two_phase
+    return TwoPhaseWarmup(action_dim, entry=list(tp.entry), inside=list(tp.inside), switch_mm=list(tp.switch_mm),
+                          noise_std=float(co.warmup_noise), generator=generator)
 
 
 def make_collector(env, policy: CollectionPolicy, fpb: int) -> Collector:

@@ -66,6 +66,7 @@ from fitrl.training.factory import (
     make_selector,
     make_task_setup,
     make_updater,
+    make_warmup,
     run_paths,
 )
 from fitrl.training.logs import EpisodeStats, RunLogger, stats_to_metrics, trim_logs
@@ -214,7 +215,7 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
         return step < warmup or min(buffer_counts(buffers)) == 0
 
     policy = CollectionPolicy(actor, action_dim, float(cfg.collection.warmup_noise), noise_gen,
-                              warming_up=warming_up())
+                              warming_up=warming_up(), warmup=make_warmup(cfg, action_dim, noise_gen))
     policy_ref["p"] = policy
     meta = actor_meta(cfg, setup, obs_shape, action_dim)
     write_json_atomic(Path(run_dir) / "actor_meta.json", {

@@ -10,8 +10,9 @@ loop. (TorchRL filters reset inputs out of auto-resets, so a reset-time hook is 
 
 :class:`CollectionPolicy` is the actor, except while ``warming_up`` (set by the training loop) where
 it is the k̂ policy: ``a = clip(σ ε, −1, 1)`` with ``a = 0`` mapping to the constant FVFC-CP gains
-(Eq. 14), so the buffers start with sensible episodes (LEARNING.md). It writes only ``"action"``
-either way, so the collected batches keep one layout across the switch.
+(Eq. 14), so the buffers start with sensible episodes (LEARNING.md), or another warm-up behaviour
+(e.g. :class:`~fitrl.training.warmup.TwoPhaseWarmup`). It writes only ``"action"`` either way, so
+the collected batches keep one layout across the switch.
 
 Both are written by hand (TorchRL has no reset-time task scheduler; its ``init_random_frames`` draws
 uniform actions from the spec, which here would be a random gain schedule).
@@ -82,13 +83,17 @@ class CollectionPolicy(TensorDictModuleBase):
         noise_std: σ of the warm-up noise around ``a = 0``.
         generator: RNG of the warm-up noise.
         warming_up: start in warm-up (the loop switches it off).
+        warmup: the warm-up behaviour, ``tensordict -> action`` (with an ``in_keys`` attribute); ``None``:
+            the k̂ policy with ``noise_std``.
     """
 
     def __init__(self, actor, action_dim: int, noise_std: float = 0.1, generator: torch.Generator | None = None,
-                 warming_up: bool = True) -> None:
+                 warming_up: bool = True, warmup: Callable[[TensorDictBase], torch.Tensor] | None = None) -> None:
         super().__init__()
         self.actor = actor
-        self.in_keys = list(actor.in_keys)
+        self.warmup = warmup
+        extra = [k for k in getattr(warmup, "in_keys", ()) if k not in list(actor.in_keys)]
+        self.in_keys = list(actor.in_keys) + extra
         self.out_keys = ["action"]
         self.action_dim = action_dim
         self.noise_std = float(noise_std)
@@ -96,7 +101,9 @@ class CollectionPolicy(TensorDictModuleBase):
         self.warming_up = bool(warming_up)
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        if self.warming_up:
+        if self.warming_up and self.warmup is not None:
+            action = self.warmup(tensordict)
+        elif self.warming_up:
             eps = torch.randn(*tensordict.batch_size, self.action_dim, generator=self.generator)
             action = (self.noise_std * eps).clamp(-1.0, 1.0)
         else:

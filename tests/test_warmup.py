@@ -1,0 +1,128 @@
+"""Two-phase warm-up behaviour (fitrl.training.warmup): draws, re-draws per episode, the collector
+path, config errors, and the physical claim behind it (a soft landing then a stiff push inserts T1)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from fitrl.agent_env import make_agent_env
+from fitrl.config import ConfigError, load_config, validate_config
+from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
+from fitrl.evaluation import episode_seed, run_episodes
+from fitrl.training.factory import make_warmup
+from fitrl.training.schedule import CollectionPolicy
+from fitrl.training.warmup import TwoPhaseWarmup
+from fitrl.transforms.controller import FVFCController
+
+KFZ = 2
+
+
+def _obs(depth_m, steps):
+    n = len(depth_m)
+    return TensorDict({"step_count": torch.tensor(steps, dtype=torch.int64).reshape(n, 1),
+                       ("robot", "depth_est"): torch.tensor(depth_m, dtype=torch.float32).reshape(n, 1)}, [n])
+
+
+def test_phases_follow_the_observed_depth_and_stay_in_range():
+    w = TwoPhaseWarmup(10, entry=(0.5, 1.0), inside=(-1.0, -0.5), switch_mm=(0.4, 1.2), noise_std=0.0,
+                       generator=torch.Generator().manual_seed(0))
+    a0 = w(_obs([0.0] * 64, [0] * 64))
+    assert a0.shape == (64, 10)
+    assert torch.all(a0[:, KFZ] >= 0.5) and torch.all(a0[:, KFZ] <= 1.0)
+    assert torch.all(a0[:, [i for i in range(10) if i != KFZ]] == 0)
+    deep = w(_obs([2e-3] * 64, [5] * 64))  # past every switch: the inside phase, same episode
+    assert torch.all(deep[:, KFZ] <= -0.5) and torch.all(deep[:, KFZ] >= -1.0)
+    switch = w._params[:, 2]
+    assert torch.all((switch >= 0.4e-3) & (switch <= 1.2e-3))
+    # around each slot's own switch
+    below = w(_obs((switch - 1e-5).tolist(), [7] * 64))
+    above = w(_obs((switch + 1e-5).tolist(), [7] * 64))
+    assert torch.equal(below[:, KFZ], a0[:, KFZ]) and torch.equal(above[:, KFZ], deep[:, KFZ])
+
+
+def test_parameters_are_redrawn_only_for_new_episodes():
+    w = TwoPhaseWarmup(10, noise_std=0.0, generator=torch.Generator().manual_seed(1))
+    w(_obs([0.0] * 4, [0] * 4))
+    p = w._params.clone()
+    w(_obs([0.0] * 4, [3, 3, 3, 3]))
+    assert torch.equal(w._params, p)
+    w(_obs([0.0] * 4, [3, 0, 3, 0]))
+    assert torch.equal(w._params[[0, 2]], p[[0, 2]])
+    assert not torch.equal(w._params[[1, 3]], p[[1, 3]])
+
+
+def test_seeded_draws_repeat_and_noise_is_clipped():
+    a = TwoPhaseWarmup(10, noise_std=5.0, generator=torch.Generator().manual_seed(3))(_obs([0.0] * 8, [0] * 8))
+    b = TwoPhaseWarmup(10, noise_std=5.0, generator=torch.Generator().manual_seed(3))(_obs([0.0] * 8, [0] * 8))
+    assert torch.equal(a, b)
+    assert a.abs().max() <= 1.0
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"entry": (0.5, 1.5)}, r"entry=\[0.5, 1.5\]"),
+    ({"inside": (0.0, -1.0)}, r"inside=\[0.0, -1.0\]"),
+    ({"switch_mm": (-0.1, 1.0)}, r"switch_mm=\[-0.1, 1.0\]"),
+    ({"noise_std": -1.0}, r"noise_std=-1.0"),
+])
+def test_bad_ranges_name_the_value(kw, match):
+    with pytest.raises(ValueError, match=match):
+        TwoPhaseWarmup(10, **kw)
+
+
+def test_needs_the_kfz_component():
+    with pytest.raises(ValueError, match="action_dim=2"):
+        TwoPhaseWarmup(2)
+
+
+def test_collection_policy_uses_it_while_warming_up_only():
+    class ZeroActor(torch.nn.Module):
+        in_keys = ["observation"]
+
+        def forward(self, td):
+            td.set("action", torch.full((*td.batch_size, 10), 0.25))
+            return td
+
+    w = TwoPhaseWarmup(10, entry=(1.0, 1.0), inside=(-1.0, -1.0), switch_mm=(0.8, 0.8), noise_std=0.0)
+    pol = CollectionPolicy(ZeroActor(), 10, warmup=w)
+    assert set(pol.in_keys) == {"observation", "step_count", ("robot", "depth_est")}
+    td = _obs([0.0, 1e-3], [0, 0]).set("observation", torch.zeros(2, 3))
+    assert pol(td.clone())["action"][:, KFZ].tolist() == [1.0, -1.0]
+    pol.warming_up = False
+    assert torch.all(pol(td.clone())["action"] == 0.25)
+
+
+def test_config_builds_it_and_rejects_bad_values():
+    assert isinstance(make_warmup(load_config(), 10, torch.Generator()), TwoPhaseWarmup)  # the default
+    assert make_warmup(load_config(overrides=["collection.warmup_policy=noise"]), 10, torch.Generator()) is None
+    cfg = load_config(overrides=["collection.warmup_two_phase.switch_mm=[0.6,1.0]"])
+    w = make_warmup(cfg, 10, torch.Generator())
+    assert isinstance(w, TwoPhaseWarmup) and w.switch_m == pytest.approx((0.6e-3, 1.0e-3))
+    with pytest.raises(ConfigError, match="collection.warmup_policy='oracle'"):
+        validate_config(load_config(overrides=["collection.warmup_policy=oracle"]))
+    with pytest.raises(ConfigError, match=r"collection.warmup_two_phase.entry=\[1.0, 0.5\]"):
+        validate_config(load_config(overrides=["collection.warmup_two_phase.entry=[1.0,0.5]"]))
+
+
+def test_soft_landing_then_stiff_push_inserts_the_tightest_interference_fit():
+    """The claim in the module doc, measured: on T1 (f in [−0.04, −0.02] mm, realistic variation) the
+    rule 'a_Fz = +1 until the depth estimate reads 0.8 mm, −1 after' inserts where k̂ (a = 0) does not."""
+    tasks = decompose_fit_range(FitRange())
+    n = 8
+    env = make_agent_env(tasks, n, controller=FVFCController(residual_fraction=0.4), vision="analytic",
+                         variation=VariationConfig.from_name("realistic"), slot_tasks=[0] * n, seed=9)
+    rule = TwoPhaseWarmup(10, entry=(1.0, 1.0), inside=(-1.0, -1.0), switch_mm=(0.8, 0.8), noise_std=0.0)
+    seeds = [episode_seed(9, 0, k) for k in range(n)]
+
+    def two_phase(td):
+        return td.set("action", rule(td))
+
+    def k_hat(td):
+        return td.set("action", torch.zeros(n, 10))
+
+    ok_rule = np.mean([r.success for r in run_episodes(env, two_phase, seeds, [0] * n, tasks, list(range(n)))])
+    ok_khat = np.mean([r.success for r in run_episodes(env, k_hat, seeds, [0] * n, tasks, list(range(n)))])
+    assert ok_rule >= 7 / 8, ok_rule
+    assert ok_khat <= 3 / 8, ok_khat
