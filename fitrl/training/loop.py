@@ -211,7 +211,7 @@ def train(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None = N
         set_rng_state(state["rng"])
         noise_gen.set_state(state["rng"]["noise"])
 
-    def warming_up() -> bool:  # k̂ policy until warmup_steps *and* every task buffer holds data
+    def warming_up() -> bool:  # warm-up behaviour until warmup_steps *and* every task buffer holds data
         return step < warmup or min(buffer_counts(buffers)) == 0
 
     policy = CollectionPolicy(actor, action_dim, float(cfg.collection.warmup_noise), noise_gen,

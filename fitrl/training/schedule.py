@@ -75,7 +75,8 @@ class TaskSchedule(Transform):
 
 
 class CollectionPolicy(TensorDictModuleBase):
-    """The stochastic actor, or the k̂ policy while :attr:`warming_up` (see module doc).
+    """The stochastic actor, or while :attr:`warming_up` the warm-up behaviour: ``warmup`` when given,
+    else k̂ + noise (see module doc).
 
     Args:
         actor: e.g. :func:`fitrl.networks.make_actor` (sampled; the collector sets RANDOM exploration).
