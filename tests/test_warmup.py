@@ -126,3 +126,37 @@ def test_soft_landing_then_stiff_push_inserts_the_tightest_interference_fit():
     ok_khat = np.mean([r.success for r in run_episodes(env, k_hat, seeds, [0] * n, tasks, list(range(n)))])
     assert ok_rule >= 7 / 8, ok_rule
     assert ok_khat <= 3 / 8, ok_khat
+
+
+def test_through_the_collector_each_episode_gets_its_own_draw():
+    """A stock TorchRL Collector hands the policy the reset observation (step_count 0) of every
+    auto-reset slot, so each episode plays one (entry, inside) pair and the next episode a new one."""
+    from fitrl.training.factory import make_collector
+
+    class NoActor(torch.nn.Module):
+        in_keys = ["observation"]
+
+    tasks = decompose_fit_range(FitRange())
+    env = make_agent_env(tasks, 2, vision="ground_truth", variation=VariationConfig.from_name("none"),
+                         slot_tasks=[0, 3], seed=0)
+    w = TwoPhaseWarmup(10, noise_std=0.0, generator=torch.Generator().manual_seed(0))
+    collector = make_collector(env, CollectionPolicy(NoActor(), 10, warmup=w), 100)
+    batches = []
+    for i, batch in enumerate(collector):
+        batches.append(batch)
+        if i == 3:
+            break
+    collector.shutdown()
+    td = torch.cat(batches, dim=1)  # [2 slots, 200 steps]
+    for slot in range(2):
+        steps = td["step_count"][slot].reshape(-1)
+        a_fz = td["action"][slot, :, KFZ]
+        starts = (steps == 0).nonzero().reshape(-1).tolist()
+        assert len(starts) >= 2, starts  # at least one auto-reset inside the window
+        entries = []
+        for a, b in zip(starts, starts[1:] + [len(steps)]):
+            values = set(a_fz[a:b].tolist())
+            assert 1 <= len(values) <= 2, values  # one entry and one inside value per episode
+            entries.append(a_fz[a].item())
+            assert 0.5 <= entries[-1] <= 1.0
+        assert len(set(entries)) == len(entries)  # re-drawn at every reset
