@@ -1,14 +1,14 @@
 """Warm-up behaviour: random two-phase k_F,z schedules (soft landing on the rim, then a stiff push).
 
-The default warm-up policy is k̂ plus small Gaussian noise (:class:`~fitrl.training.schedule.CollectionPolicy`).
-On the interference subtasks that policy, and the actor that starts from its data, never tries what
-the rim needs: the commanded descent Δz_ref = −50 µm per step against k_F,z·F_z settles at
+The ``noise`` warm-up, k̂ plus small Gaussian noise (:class:`~fitrl.training.schedule.CollectionPolicy`),
+and the actor that starts from its data never try what the rim of the interference subtasks needs: the commanded descent Δz_ref = −50 µm per step against k_F,z·F_z settles at
 F_z* = 5e-5 / k_F,z, so only k_F,z ≳ 1e-5 (a_Fz ≳ +0.7 at ``residual_fraction`` 0.4) lands under the
 5 N limit, while the inside of an interference fit wants k_F,z ≈ 0 (a_Fz = −1) to finish within T_max.
-With the flange-height depth estimate (the robot's, in s̄_t), the rule "a_Fz = +1 above 0.8 mm,
-−1 below" succeeds in 100 % of the episodes on all four subtasks, 0.6 or 1.0 mm in 82–100 %, and
-0.2 or 1.5 mm in 32–100 % (benchmarks/oracle_schedule.py --observable; the estimate includes the
-cup's compression, so it reads ~0.6 mm while the peg still sits on the rim).
+On the flange-height depth estimate (the robot's, in s̄_t), the rule "a_Fz = +1 until the estimate
+reads 0.8 mm, −1 after" succeeds in 100 % of the episodes on all four subtasks; a switch at 0.6 or
+1.0 mm in 82–100 %, at 0.2 or 1.5 mm in 28–100 % (``benchmarks/oracle_schedule.py --depth observed``,
+50 episodes per subtask; the estimate includes the cup's compression, so it reads ~0.6 mm while the
+peg still sits on the rim).
 
 :class:`TwoPhaseWarmup` draws, for every warm-up episode, an entry action, an inside action and a
 switch depth (on the *observed* depth estimate, never the true depth) and plays
