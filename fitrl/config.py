@@ -187,7 +187,7 @@ def task_names(cfg: DictConfig) -> list[str]:
 def validate_config(cfg: DictConfig) -> DictConfig:
     """Check every value (names the key, the value and what is allowed); returns ``cfg``."""
     from fitrl.collectors.task_selector import TASK_SELECTOR_MODES
-    from fitrl.training.warmup import WARMUP_POLICIES
+    from fitrl.training.warmup import WARMUP_POLICIES, TwoPhaseWarmup
     from fitrl.networks import NETWORK_PRESETS
     from fitrl.transforms.controller import ACTION_MAPS
 
@@ -279,13 +279,10 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     _num("collection.warmup_noise", co.warmup_noise, 0.0)
     _choice("collection.warmup_policy", co.warmup_policy, WARMUP_POLICIES)
     tp = co.warmup_two_phase
-    for k, lo_, hi_ in (("entry", -1.0, 1.0), ("inside", -1.0, 1.0), ("switch_mm", 0.0, float("inf"))):
-        v = tp[k]
-        if (not isinstance(v, (list, ListConfig)) or len(v) != 2
-                or not all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
-                or not lo_ <= v[0] <= v[1] <= hi_):
-            raise ConfigError(f"collection.warmup_two_phase.{k}={to_container(v) if isinstance(v, ListConfig) else v!r}: "
-                              f"expected [low, high] with {lo_} <= low <= high <= {hi_}")
+    try:  # the ranges are checked where they are used
+        TwoPhaseWarmup(10, entry=tp.entry, inside=tp.inside, switch_mm=tp.switch_mm)
+    except ValueError as e:
+        raise ConfigError(f"collection.warmup_two_phase.{e}") from None
     e = cfg.eval
     _int("eval.interval", e.interval, 0)
     _int("eval.trials", e.trials, 0)

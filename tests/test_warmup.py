@@ -65,6 +65,8 @@ def test_seeded_draws_repeat_and_noise_is_clipped():
     ({"entry": (0.5, 1.5)}, r"entry=\[0.5, 1.5\]"),
     ({"inside": (0.0, -1.0)}, r"inside=\[0.0, -1.0\]"),
     ({"switch_mm": (-0.1, 1.0)}, r"switch_mm=\[-0.1, 1.0\]"),
+    ({"entry": (True, 1.0)}, r"entry=\[True, 1.0\]"),
+    ({"switch_mm": 0.8}, r"switch_mm=\[0.8\]"),
     ({"noise_std": -1.0}, r"noise_std=-1.0"),
 ])
 def test_bad_ranges_name_the_value(kw, match):

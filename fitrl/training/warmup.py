@@ -1,8 +1,8 @@
 """Warm-up behaviour: random two-phase k_F,z schedules (soft landing on the rim, then a stiff push).
 
 The ``noise`` warm-up, k̂ plus small Gaussian noise (:class:`~fitrl.training.schedule.CollectionPolicy`),
-and the actor that starts from its data never try what the rim of the interference subtasks needs: the commanded descent Δz_ref = −50 µm per step against k_F,z·F_z settles at
-F_z* = 5e-5 / k_F,z, so only k_F,z ≳ 1e-5 (a_Fz ≳ +0.7 at ``residual_fraction`` 0.4) lands under the
+and the actor that starts from its data never try what the rim of the interference subtasks needs:
+the commanded descent Δz_ref = −50 µm per step against k_F,z·F_z settles at F_z* = 5e-5 / k_F,z, so only k_F,z ≳ 1e-5 (a_Fz ≳ +0.7 at ``residual_fraction`` 0.4) lands under the
 5 N limit, while the inside of an interference fit wants k_F,z ≈ 0 (a_Fz = −1) to finish within T_max.
 On the flange-height depth estimate (the robot's, in s̄_t), the rule "a_Fz = +1 until the estimate
 reads 0.8 mm, −1 after" succeeds in 100 % of the episodes on all four subtasks; a switch at 0.6 or
@@ -46,10 +46,12 @@ STEP_KEY = "step_count"
 
 
 def _range(name: str, value: Sequence[float], lo: float, hi: float) -> tuple[float, float]:
-    v = tuple(float(x) for x in value)
-    if len(v) != 2 or not lo <= v[0] <= v[1] <= hi:
-        raise ValueError(f"{name}={list(value)!r}: expected [low, high] with {lo} <= low <= high <= {hi}")
-    return v
+    """``[low, high]`` with ``lo <= low <= high <= hi``, or a ValueError naming ``name`` and the value."""
+    items = list(value) if hasattr(value, "__iter__") else [value]
+    ok = len(items) == 2 and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in items)
+    if not ok or not lo <= items[0] <= items[1] <= hi:
+        raise ValueError(f"{name}={items!r}: expected [low, high] with {lo} <= low <= high <= {hi}")
+    return float(items[0]), float(items[1])
 
 
 class TwoPhaseWarmup:
