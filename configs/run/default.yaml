@@ -34,7 +34,7 @@ distill:                 # multi-teacher policy distillation (fitrl distill)
   batch_size: 512
   lr: 1.0e-3
   patience: 8
-  dagger_rounds: 1
+  dagger_rounds: 0       # the paper's stage III: distil from the teachers' replay buffers only (no new interaction); >= 1: DAgger rounds
   dagger_episodes: 25
   max_samples: null
 

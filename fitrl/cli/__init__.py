@@ -10,30 +10,59 @@ Expected errors (bad input, a missing file) print one line ``fitrl CMD: error: â
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import sys
 from typing import Sequence
 
-from fitrl.cli import distill, evaluate, physics, report, run, run_job, train, vision_check
+__all__ = ["COMMANDS", "build_parser", "main"]
 
-__all__ = ["build_parser", "main"]
+#: sub-command -> its module (each defines ``add_parser(subparsers)``); imported only when needed
+COMMANDS = {
+    "physics": "fitrl.cli.physics",
+    "evaluate": "fitrl.cli.evaluate",
+    "train": "fitrl.cli.train",
+    "vision-check": "fitrl.cli.vision_check",
+    "distill": "fitrl.cli.distill",
+    "report": "fitrl.cli.report",
+    "run": "fitrl.cli.run",
+    "run-job": "fitrl.cli.run_job",
+}
 
-COMMANDS = (physics, evaluate, train, vision_check, distill, report, run, run_job)
 
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The ``fitrl`` parser: every sub-command, or, when ``argv`` names one, only that one's module.
 
-def build_parser() -> argparse.ArgumentParser:
+    A command module imports TorchRL, MuJoCo or the training stack at its top; a ``fitrl run-job``
+    process (one per job of ``fitrl run``) should not pay for all eight. With ``argv`` naming a known
+    command the others get bare placeholders; no command, ``--help`` or a typo imports them all.
+
+    >>> build_parser(["run-job", "runs/quick", "report"]).parse_args(["run-job", "r", "report"]).name
+    'report'
+    """
+    chosen = _command_in(argv)
     p = argparse.ArgumentParser(prog="fitrl", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
-    for module in COMMANDS:
-        module.add_parser(sub)
+    for name, module in COMMANDS.items():
+        if chosen is None or name == chosen:
+            importlib.import_module(module).add_parser(sub)
+        else:
+            sub.add_parser(name)
     return p
+
+
+def _command_in(argv: Sequence[str] | None) -> str | None:
+    """The sub-command ``argv`` names (its first non-option word) if it is a known one, else None."""
+    first = next((a for a in (argv or ()) if not a.startswith("-")), None)
+    return first if first in COMMANDS else None
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     import logging
 
     logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines go to stdout, where results go
-    parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    parser = build_parser(argv)
     args = parser.parse_args(argv)
     try:
         return int(args.func(args) or 0)

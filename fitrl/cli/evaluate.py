@@ -1,12 +1,21 @@
-"""``fitrl evaluate``: any method on subtasks or batch groups; a table or, with ``--json``, JSON rows."""
+"""``fitrl evaluate``: any method on subtasks, batch groups or given fit amounts; a table or, with ``--json``, JSON rows.
+
+``--fits`` evaluates the batch a user actually has: one cell per fit amount (mm), optionally on a hole
+with another chamfer (``--chamfer-mm 0``: no chamfer, paper G7) or a bulged peg (``--deform-um``, G8)::
+
+    fitrl evaluate --method fvfc-mtrl-pd --run runs/default/student --fits -0.037,0.013 --json
+    fitrl evaluate --method fvfc-cp --fits -0.02 --chamfer-mm 0 --trials 20
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
 
+from fitrl.cli.physics import _NEGATIVE_VALUES, floats
 from fitrl.common.io import json_safe
-from fitrl.envs.tasks import FitRange, batch_groups, decompose_fit_range
+from fitrl.envs.config import MAX_ABS_FIT, GeometryConfig
+from fitrl.envs.tasks import FitRange, Task, batch_groups, decompose_fit_range
 from fitrl.envs.variation import VariationConfig
 from fitrl.evaluation.evaluate import evaluate_method, format_rows, select_tasks
 from fitrl.transforms.methods import LEARNED_METHODS, METHODS, method_spec
@@ -27,9 +36,19 @@ def _run(args: argparse.Namespace) -> int:
                          f"{', '.join(methods)} use constant gains: drop --run")
     if args.run is None and learned:
         raise ValueError(f"--method {', '.join(learned)} is learned: give its run folder with --run RUN_DIR")
-    if args.groups and args.tasks is not None:
-        raise ValueError(f"--tasks {args.tasks} and --groups {args.groups}: give one of them")
-    if args.groups:
+    chosen = [f for f, v in (("--tasks", args.tasks), ("--groups", args.groups), ("--fits", args.fits)) if v]
+    if len(chosen) > 1:
+        raise ValueError(f"{' and '.join(chosen)}: give one of them")
+    if (args.chamfer_mm is not None or args.deform_um is not None) and not args.fits:
+        raise ValueError("--chamfer-mm / --deform-um shape the --fits cells: give --fits too")
+    if args.fits:
+        encoded = [m for m in methods if method_spec(m).task_encoding]
+        if encoded:
+            raise ValueError(f"--fits: {', '.join(encoded)} is given a subtask id (task-encoded); evaluate it on "
+                             "--tasks T1..T4, or evaluate its task-agnostic student (fvfc-mtrl-pd)")
+        tasks = fit_tasks(args.fits, args.chamfer_mm, args.deform_um)
+        groups = None
+    elif args.groups:
         all_groups = batch_groups()
         tasks = select_tasks([t.strip() for t in args.groups.split(",")], all_groups)
         groups = [t.name for t in tasks]
@@ -55,6 +74,35 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def fit_tasks(fits_mm: list[float], chamfer_mm: float | None = None, deform_um: float | None = None) -> list[Task]:
+    """One evaluation task per fit amount (mm), with the paper's ±0.3 mm / ±0.5° start errors.
+
+    ``chamfer_mm`` sets the hole's 45° chamfer (0: none, paper G7; default 0.1 mm); ``deform_um`` bulges
+    the peg by that many µm (paper G8). Out-of-range values raise a ``ValueError`` naming them.
+
+    >>> [t.name for t in fit_tasks([-0.037, 0.013])]
+    ['f-0.037', 'f+0.013']
+    """
+    limit = MAX_ABS_FIT * 1e3
+    for f in fits_mm:
+        if not -limit <= f <= limit:  # False for NaN
+            raise ValueError(f"--fits: {f!r} mm outside the contact model's validated range [-{limit:g}, {limit:g}] mm")
+    geometry: dict = {}
+    if chamfer_mm is not None:
+        top = min(1.0, GeometryConfig().wall_thickness * 1e3)
+        if not 0.0 <= chamfer_mm <= top:
+            raise ValueError(f"--chamfer-mm={chamfer_mm!r}: expected a number in [0, {top:g}] mm")
+        geometry["chamfer"] = float(chamfer_mm) * 1e-3
+    if deform_um is not None:
+        if not 0.0 < deform_um <= 100.0:
+            raise ValueError(f"--deform-um={deform_um!r}: expected a bulge in (0, 100] µm")
+        geometry |= {"deform": "bulge", "deform_size": float(deform_um) * 1e-6}
+    names = [f"f{f:+.3f}" for f in fits_mm]
+    if len(set(names)) != len(names):
+        raise ValueError(f"--fits {fits_mm}: each fit amount once (to 1 µm)")
+    return [Task(n, float(f) * 1e-3, None, geometry=dict(geometry)) for n, f in zip(names, fits_mm)]
+
+
 def _ray_rows(args: argparse.Namespace, methods, tasks, variation, groups) -> list[dict]:
     """``--backend ray``: one cell per method on Ray workers; ``$RAY_ADDRESS`` joins that cluster, else a
     local one of ``--workers`` CPUs (fitrl.evaluation.ray_eval: the rows local evaluation gives)."""
@@ -73,6 +121,11 @@ def add_parser(sub) -> None:
     p.add_argument("--method", default="fvfc-cp,fbcc", help=f"comma-separated, of: {', '.join(METHODS)}")
     p.add_argument("--tasks", default=None, help="subtasks E1-E4 (named T1..T4; default all four)")
     p.add_argument("--groups", default=None, help="batch groups instead of subtasks, e.g. G1,G2,...,G8")
+    p._negative_number_matcher = _NEGATIVE_VALUES  # --fits -0.037,0.013 is a value, not an option
+    p.add_argument("--fits", type=floats, default=None,
+                   help="fit amounts f = d_hole - d_peg in mm instead of subtasks, e.g. -0.037,0.013 (one cell each)")
+    p.add_argument("--chamfer-mm", type=float, default=None, help="with --fits: the hole's chamfer in mm (0: none, G7)")
+    p.add_argument("--deform-um", type=float, default=None, help="with --fits: a peg bulge of this size in µm (G8)")
     p.add_argument("--run", default=None, help="run folder of a learned method (fitrl train / distill output)")
     p.add_argument("--which", default="best", choices=["best", "final"], help="checkpoint of a learned method")
     p.add_argument("--trials", type=int, default=50)

@@ -23,13 +23,17 @@ __all__ = ["add_parser", "limit_sim_threads"]
 
 
 def limit_sim_threads(n: int) -> None:
-    """Step every MuJoCo batch of this process on ``n`` threads (``BatchSim``'s default is
-    min(2, cpus)): a job beside others on 2 cores uses one, as it uses one torch thread. Measured
-    under load, two processes stepping N = 8 on one thread each made 6.1k control steps/s together,
-    on two threads each 4.4k."""
-    from fitrl.envs import batch_sim
+    """Step every MuJoCo batch of this process on ``n`` threads (``$FITRL_SIM_THREADS``; ``BatchSim``'s
+    default is min(2, cpus)): a job beside others on 2 cores uses one, as it uses one torch thread.
+    Measured under load, two processes stepping N = 8 on one thread each made 6.1k control steps/s
+    together, on two threads each 4.4k."""
+    import os
 
-    batch_sim.default_threads = lambda: n
+    from fitrl.envs.batch_sim import SIM_THREADS_ENV
+
+    if n < 1:
+        raise ValueError(f"--sim-threads={n}: expected an integer >= 1")
+    os.environ[SIM_THREADS_ENV] = str(n)
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -42,8 +46,6 @@ def _run(args: argparse.Namespace) -> int:
     cfg = OmegaConf.load(saved)
     OmegaConf.set_struct(cfg, True)
     if args.sim_threads is not None:
-        if args.sim_threads < 1:
-            raise ValueError(f"--sim-threads={args.sim_threads}: expected an integer >= 1")
         limit_sim_threads(args.sim_threads)
     info = run_job(root, cfg, args.name, echo=lambda m: print(m, file=sys.stderr, flush=True))
     print(json.dumps(info, default=str))

@@ -297,10 +297,9 @@ class WorkerEnv:
     sim_threads: int = CPUS_PER_WORKER
 
     def __call__(self):
-        from fitrl.envs import batch_sim
+        from fitrl.envs.batch_sim import SIM_THREADS_ENV
 
-        n = int(self.sim_threads)
-        batch_sim.default_threads = lambda: n  # this actor's process steps only this env
+        os.environ[SIM_THREADS_ENV] = str(int(self.sim_threads))  # this actor's process steps only this env
         return self.make()
 
 

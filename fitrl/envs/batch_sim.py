@@ -39,7 +39,25 @@ from fitrl.envs.model_builder import (
 GRAVITY = 9.81
 
 
+#: environment variable: MuJoCo batch threads of every ``BatchSim`` built without ``nthread``
+SIM_THREADS_ENV = "FITRL_SIM_THREADS"
+
+
 def default_threads() -> int:
+    """``$FITRL_SIM_THREADS`` if set (a job beside others on 2 cores uses 1), else min(2, cpus).
+
+    >>> default_threads() >= 1
+    True
+    """
+    env = os.environ.get(SIM_THREADS_ENV)
+    if env:
+        try:
+            n = int(env)
+        except ValueError:
+            n = 0
+        if n < 1:
+            raise ValueError(f"{SIM_THREADS_ENV}={env!r}: expected an integer >= 1")
+        return n
     return max(1, min(os.cpu_count() or 1, 2))
 
 

@@ -131,10 +131,10 @@ def _remote_cell(cell: EvalCell, files: dict[str, bytes] | None):
     """Runs on a worker: the cell, from a scratch copy of its run's actor files when it has some."""
     import torch
 
-    from fitrl.envs import batch_sim
+    from fitrl.envs.batch_sim import SIM_THREADS_ENV
 
     torch.set_num_threads(_SIM_THREADS)
-    batch_sim.default_threads = lambda: _SIM_THREADS  # this task's process holds one CPU
+    os.environ[SIM_THREADS_ENV] = str(_SIM_THREADS)  # this task's process holds one CPU
     if files is None:
         return cell.run()
     with tempfile.TemporaryDirectory(prefix="fitrl-eval-") as tmp:
