@@ -32,6 +32,7 @@ def _cells(rows: list[dict], key: str) -> dict[str, dict[str, dict]]:
         out.setdefault(r["method"], {})[r.get(key) or r["task"]] = {
             "success_rate": r["success_rate"], "mean_reward": r["mean_reward"], "trials": r["trials"],
             "max_force_n": r["max_force_n"], "max_moment_nm": r["max_moment_nm"], "mean_steps": r["mean_steps"],
+            "raw_max_force_n": r.get("raw_max_force_n"), "raw_max_moment_nm": r.get("raw_max_moment_nm"),
             "interference_force_n": r.get("interference_force_n")}
     return out
 
@@ -48,7 +49,8 @@ def summarise(root: Path) -> dict:
         "trials_per_cell": res["trials"], "eval_seed": res["seed"], "variation": res["variation"],
         "subtasks": _cells(res["subtasks"], "task"), "groups": groups,
         "sweep": res.get("sweep", []),
-        "stages": {k: {"seconds": v["seconds"], "peak_rss_mib": v["peak_rss_mib"], "info": v.get("info", {})}
+        "stages": {k: {"seconds": v["seconds"], "peak_rss_mib": v["peak_rss_mib"], "info": v.get("info", {}),
+                   "jobs": v.get("jobs", {})}
                    for k, v in stages.items()},
     }
 
@@ -65,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
     cmd = [sys.executable, "-m", "fitrl", "run", "--config", args.config, f"runs_dir={runs_dir}", f"name={name}",
            *args.overrides]
     env = {**os.environ, "WANDB_MODE": os.environ.get("WANDB_MODE", "offline")}
+    load_before = os.getloadavg()
     t0 = time.perf_counter()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     subprocess.run(cmd, check=True, env=env, stdout=sys.stderr)
@@ -75,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
         "config": args.config, "overrides": args.overrides, "run_dir": str(runs_dir / name),
         "wall_clock_s": round(wall, 1), "cpu_s": round(cpu, 1), "cpu_percent": round(100 * cpu / wall, 1),
         "peak_rss_mib_children": round(after.ru_maxrss / 1024, 1),
+        "loadavg_before": [round(x, 2) for x in load_before], "loadavg_after": [round(x, 2) for x in os.getloadavg()],
         **summarise(runs_dir / name),
     }
     write_result(args.out, result)

@@ -11,6 +11,7 @@ with ``--distill``, student), then per subtask the mean and the min over seeds, 
 meet ``--target``; with the command, commit, date and cores.
 
     python benchmarks/seeds.py --config default --seeds 5 --jobs 2          # ~1 h per 2 seeds on 2 cores
+    python benchmarks/seeds.py --config default --seeds 3 --distill --groups   # + the student on G1-G8
     python benchmarks/seeds.py --config quick --seeds 2 --trials 10 --result -   # a plumbing check
 """
 
@@ -29,8 +30,10 @@ ROOT = Path(__file__).resolve().parents[1]
 EVAL_SEED = 777  # never a training seed here: training uses seed k and its derived streams
 
 
-def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str, out: Path) -> dict:
-    """Evaluate one run folder's actor on its evaluation tasks; write ``out`` (JSON) and return it."""
+def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str, out: Path,
+                 groups: bool = False) -> dict:
+    """Evaluate one run folder's actor on its evaluation tasks (and, with ``groups``, on G1–G8 of
+    Table 6: ``groups_success``); write ``out`` (JSON) and return it."""
     from fitrl.common.io import write_json_atomic
     from fitrl.envs.variation import VariationConfig
     from fitrl.evaluation.evaluate import evaluate_method
@@ -42,6 +45,14 @@ def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str,
                                which=which)
     res = {"run": str(run_dir), "method": method, "which": which, "trials": trials, "eval_seed": seed,
            "success": {c.task: c.success_rate for c in cells}, "rows": [c.row() for c in cells]}
+    if groups:
+        from fitrl.envs.tasks import batch_groups
+
+        gs = batch_groups()
+        gcells, _ = evaluate_method(method, gs, trials, seed, VariationConfig.realistic(), run_dir=str(run_dir),
+                                    which=which, groups=[g.name for g in gs])
+        res["groups_success"] = {c.task: c.success_rate for c in gcells}
+        res["rows"] += [c.row() for c in gcells]
     write_json_atomic(out, res)
     return res
 
@@ -69,16 +80,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-seed", type=int, default=EVAL_SEED)
     p.add_argument("--which", default="best", choices=["best", "final"])
     p.add_argument("--distill", action="store_true", help="also distil a buffer-only student and evaluate it")
+    p.add_argument("--groups", action="store_true", help="with --distill: evaluate the student on G1-G8 too")
     p.add_argument("--target", type=float, default=0.95, help="success rate per subtask counted as met")
     p.add_argument("--jobs", type=int, default=2, help="seeds trained at once")
     p.add_argument("--runs-dir", default=str(ROOT / "runs" / "seeds"))
     p.add_argument("--result", default=None, help="output JSON (default benchmarks/results/seeds_<config>.json; -: print only)")
     p.add_argument("--eval-one", nargs=5, metavar=("RUN", "METHOD", "TRIALS", "SEED", "OUT"), help=argparse.SUPPRESS)
+    p.add_argument("--eval-groups", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("overrides", nargs="*", metavar="key=value", help="training config overrides for every seed")
     args = p.parse_args(argv)
     if args.eval_one:  # a job of this script: one evaluation in its own process
         run, method, trials, seed, out = args.eval_one
-        evaluate_one(Path(run), method, int(trials), int(seed), args.which, Path(out))
+        evaluate_one(Path(run), method, int(trials), int(seed), args.which, Path(out), groups=args.eval_groups)
         return 0
     try:
         if args.seed_list:
@@ -92,6 +105,8 @@ def main(argv: list[str] | None = None) -> int:
         check_int("--trials", args.trials, lo=1)
         check_int("--jobs", args.jobs, lo=1)
         check_number("--target", args.target, lo=0.0, hi=1.0)
+        if args.groups and not args.distill:
+            raise ValueError("--groups evaluates the student on G1-G8: give --distill too")
         from fitrl.training.config import load_config, validate_config
 
         validate_config(load_config(args.config, list(args.overrides)))  # a typo fails before any work
@@ -118,7 +133,8 @@ def main(argv: list[str] | None = None) -> int:
             jobs.append(Job(f"distill-{k}", _py("-m", "fitrl", "distill", str(run), "--out", str(run / "student-buffer"),
                                                 "--dagger-rounds", "0", "--seed", str(k), "--json"),
                             deps=deps, log=root / f"distill-{k}.log"))
-            jobs.append(Job(f"eval-student-{k}", _py(__file__, "--which", "best", "--eval-one",
+            jobs.append(Job(f"eval-student-{k}", _py(__file__, "--which", "best", *(["--eval-groups"] if args.groups else []),
+                                                     "--eval-one",
                                                      str(run / "student-buffer"), "fvfc-mtrl-pd", str(args.trials),
                                                      str(args.eval_seed), str(root / f"eval-student-{k}.json")),
                             deps=(f"distill-{k}",), log=root / f"eval-student-{k}.log"))
@@ -137,6 +153,11 @@ def main(argv: list[str] | None = None) -> int:
         for k in seeds:
             result["seeds"][str(k)]["student"] = student[k]
         result["student"] = summarise(student, args.target)
+        if args.groups:
+            groups = {k: json.loads((root / f"eval-student-{k}.json").read_text())["groups_success"] for k in seeds}
+            for k in seeds:
+                result["seeds"][str(k)]["student_groups"] = groups[k]
+            result["student_groups"] = summarise(groups, args.target)
     out = args.result or str(ROOT / "benchmarks" / "results" / f"seeds_{name}.json")
     write_and_print(out, result)
     return 0

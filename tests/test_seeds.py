@@ -26,6 +26,7 @@ def test_summary_counts_seeds_meeting_the_target_on_every_task():
     (["--trials", "0"], "--trials=0: expected an integer >= 1"),
     (["--target", "1.5"], "--target=1.5: expected a number in [0.0, 1.0]"),
     (["--config", "tiny", "nope=1"], "unknown config key 'nope'"),
+    (["--groups"], "--groups evaluates the student on G1-G8: give --distill too"),
 ])
 def test_bad_input_is_refused_before_any_run_folder_is_made(tmp_path, capsys, argv, message):
     assert seeds.main([*argv, "--runs-dir", str(tmp_path / "runs"), "--result", str(tmp_path / "r.json")]) == 2
