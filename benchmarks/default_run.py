@@ -7,6 +7,11 @@ writes ``benchmarks/results/default_run.json``: the success table per method and
 
     python benchmarks/default_run.py                      # the default config, ~40-60 min on 2 cores
     python benchmarks/default_run.py --config quick --out benchmarks/results/quick_run.json
+    python benchmarks/default_run.py --runs-dir runs/bench --report-to docs   # + docs/default_run_report.md
+
+``--report-to DIR`` copies the run's ``report/report.md`` (Tables 3–6 beside the paper's, figures) to
+``DIR/default_run_report.md`` under a header naming this command, its commit and the JSON, and its
+figures next to it.
 """
 
 from __future__ import annotations
@@ -15,6 +20,7 @@ import argparse
 import json
 import os
 import resource
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -55,11 +61,34 @@ def summarise(root: Path) -> dict:
     }
 
 
+def copy_report(run: Path, dest: Path, json_path: Path, result: dict) -> Path:
+    """``run``'s report.md as ``dest/default_run_report.md`` (under a provenance header) and its figures."""
+    src = run / "report"
+    dest.mkdir(parents=True, exist_ok=True)
+    for fig in sorted(src.glob("*.png")):
+        shutil.copyfile(fig, dest / fig.name)
+    prov = result["provenance"]
+    try:
+        where = json_path.resolve().relative_to(ROOT)
+    except ValueError:
+        where = json_path
+    head = [f"<!-- written by: {prov['command']} -->", "",
+            f"The report of one `fitrl run --config {result['config']}` (commit `{prov['commit'][:12]}`, "
+            f"{prov['date'][:10]}, {prov['cores']['usable']} cores): wall-clock {result['wall_clock_s'] / 60:.1f} min "
+            f"at {result['cpu_percent']:.0f} % CPU, peak RSS {result['peak_rss_mib_children']:.0f} MiB. "
+            f"Every number below is in `{where}`.", ""]
+    body = (src / "report.md").read_text().splitlines()
+    out = dest / "default_run_report.md"
+    out.write_text("\n".join(head + body) + "\n")
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", default="default", help="configs/run/NAME.yaml")
     p.add_argument("--out", default=str(ROOT / "benchmarks" / "results" / "default_run.json"))
     p.add_argument("--runs-dir", default=None, help="where the run folder goes (default: a temporary folder)")
+    p.add_argument("--report-to", default=None, help="copy the run's report (+ figures) into this folder")
     p.add_argument("overrides", nargs="*", metavar="key=value", help="run-config overrides")
     args = p.parse_args(argv)
     runs_dir = Path(args.runs_dir or tempfile.mkdtemp(prefix="fitrl-default-run-"))
@@ -82,6 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         **summarise(runs_dir / name),
     }
     write_result(args.out, result)
+    if args.report_to:
+        copy_report(runs_dir / name, Path(args.report_to), Path(args.out), result)
     print(json.dumps({k: result[k] for k in ("wall_clock_s", "cpu_percent", "peak_rss_mib_children")}, indent=1))
     return 0
 
