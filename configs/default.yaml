@@ -24,6 +24,9 @@ env:
   variation: realistic # none | realistic | one factor name (fitrl.envs.variation.FACTORS)
   variation_overrides: {}  # range overrides, e.g. {friction: [0.1, 0.3]}
   frames: 5            # m, Eq. 16
+  episode:             # episode geometry (docs/episode_geometry.md; fitrl.envs.config.EpisodeConfig), mm
+    success_depth_mm: 3.6  # H: success once the peg bottom is this deep below the hole mouth (reconstructed from Tables 4-5)
+    start_gap_mm: 0.2      # peg bottom above the hole mouth at reset
 
 controller:            # Eq. 14 (fitrl.transforms.controller)
   k_hat: null          # 10 gains; null: DEFAULT_K_HAT (FVFC-CP). mdrl uses k_hat[:6] and k_V = 0

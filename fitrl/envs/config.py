@@ -222,7 +222,7 @@ class EpisodeConfig:
         for k, v in kw.items():
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError(f"{k}={v!r}: expected a number of mm")
-            si[k[:-3]] = float(v) * 1e-3
+            si[k[:-3]] = float(v) / 1e3  # / 1e3, not * 1e-3: 3.6 mm gives exactly 3.6e-3 m
         return cls(**si)
 
     @property

@@ -12,6 +12,7 @@ from __future__ import annotations
 from typing import Sequence
 
 from fitrl.collectors.rollout import CellResult, evaluate_tasks, zero_policy
+from fitrl.envs.config import SimConfig
 from fitrl.envs.tasks import Task
 from fitrl.envs.variation import VariationConfig
 from fitrl.training.factory import ALGO_METHODS
@@ -45,10 +46,13 @@ def check_run_method(method: str, meta: dict, run_dir) -> None:
 
 def evaluate_method(method: str, tasks: Sequence[Task], trials: int, seed: int, variation: VariationConfig,
                     vision: str = "analytic", run_dir: str | None = None, which: str = "best", k_hat=None,
-                    keep_traces: bool = False, max_envs: int = 200, groups: Sequence[str] | None = None):
+                    keep_traces: bool = False, max_envs: int = 200, groups: Sequence[str] | None = None,
+                    config: SimConfig | None = None):
     """Evaluate one method on ``tasks``; learned methods load their actor (and controller) from ``run_dir``.
 
     A multi-task actor (fvfc-mtrl) is given the task id, so ``tasks`` must be its training task list.
+    A learned actor runs in the episode geometry it was trained in (its ``actor_meta.json``); a
+    constant method in ``config`` (default :class:`~fitrl.envs.config.SimConfig`).
     """
     spec = method_spec(method, k_hat=k_hat)
     if spec.learned:
@@ -68,7 +72,7 @@ def evaluate_method(method: str, tasks: Sequence[Task], trials: int, seed: int, 
     else:
         def make_env(ts, n, slot_tasks):
             ctrl = FVFCController(mode=spec.controller_mode, k_hat=spec.k_hat)
-            return make_agent_env(ts, n, controller=ctrl, vision=vision, variation=variation,
+            return make_agent_env(ts, n, controller=ctrl, vision=vision, variation=variation, config=config,
                                   task_encoding=spec.task_encoding, slot_tasks=slot_tasks, seed=seed)
 
         def policy_for(env):

@@ -71,6 +71,11 @@ def evaluate_part(root: str | Path, cfg, method: str, echo: Callable = print) ->
     subtasks = decompose_fit_range(FitRange())
     groups = batch_groups()
     kw = dict(seed=int(cfg.seed), variation=variation, vision=str(cfg.vision))
+    if method not in LEARNED and _has_actor(root / "mtrl"):
+        # a constant baseline runs the episodes the teachers were trained on (env.episode of their config)
+        from fitrl.models.saved_actor import read_meta, sim_config_from_meta
+
+        kw["config"] = sim_config_from_meta(read_meta(root / "mtrl"))
     trials = int(cfg.trials)
     traces = part["traces"]
 

@@ -43,6 +43,7 @@ __all__ = [
     "policy_tasks",
     "read_meta",
     "save_actor",
+    "sim_config_from_meta",
 ]
 
 META_FILE = "actor_meta.json"
@@ -205,9 +206,17 @@ def controller_from_meta(meta: dict):
                           m_per_px=1e-3 / sim.camera.scale_px_per_mm, peg_height=sim.geometry.peg_height)
 
 
+def sim_config_from_meta(meta: dict):
+    """The :class:`~fitrl.envs.config.SimConfig` the actor was trained in: its episode geometry
+    (``meta["env"]["episode"]``, mm; the defaults where a meta has none)."""
+    from fitrl.envs.config import EpisodeConfig, SimConfig
+
+    return SimConfig(episode=EpisodeConfig.from_mm(**(meta.get("env", {}).get("episode") or {})))
+
+
 def make_policy_env(meta: dict, tasks: Sequence | None = None, num_envs: int = 1, *, seed: int | None = None,
                     vision: str | None = None, variation=None, **kwargs):
-    """The agent env the actor expects (controller, frames, task encoding of ``meta``).
+    """The agent env the actor expects (controller, frames, task encoding, episode geometry of ``meta``).
 
     ``tasks`` defaults to the evaluation tasks; for a multi-task actor it must be the training task
     list (the one-hot indexes it). ``vision``/``variation`` default to the training ones.
@@ -226,4 +235,4 @@ def make_policy_env(meta: dict, tasks: Sequence | None = None, num_envs: int = 1
     return make_agent_env(list(tasks), num_envs, controller=controller_from_meta(meta),
                           vision=vision or meta["env"]["vision"], variation=variation,
                           frames=int(meta["env"]["frames"]), task_encoding=bool(meta["task_encoding"]),
-                          seed=seed, **kwargs)
+                          seed=seed, **{"config": sim_config_from_meta(meta), **kwargs})

@@ -214,6 +214,10 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     except (ValueError, TypeError) as e:
         raise ConfigError(f"env.variation / env.variation_overrides: {e}") from None
     _int("env.frames", cfg.env.frames, 1)
+    try:
+        episode_config(cfg)
+    except (ValueError, TypeError) as e:
+        raise ConfigError(f"env.episode: {e}") from None
     c = cfg.controller
     _choice("controller.action_map", c.action_map, ACTION_MAPS)
     _num("controller.residual_fraction", c.residual_fraction, 0.0, 1.0, open_lo=True)
@@ -333,6 +337,19 @@ def variation_config(cfg: DictConfig):
     from fitrl.envs.variation import variation_from_name
 
     return variation_from_name(cfg.env.variation, over)
+
+
+def episode_mm(cfg: DictConfig) -> dict[str, float]:
+    """``env.episode`` as plain ``{"success_depth_mm": …, "start_gap_mm": …}`` (what actor meta stores)."""
+    return {k: float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
+            for k, v in to_container(cfg.env.episode).items()}
+
+
+def episode_config(cfg: DictConfig):
+    """The :class:`~fitrl.envs.config.EpisodeConfig` of ``env.episode`` (ValueError naming a bad value)."""
+    from fitrl.envs.config import EpisodeConfig
+
+    return EpisodeConfig.from_mm(**episode_mm(cfg))
 
 
 def batch_per_task(cfg: DictConfig) -> int:

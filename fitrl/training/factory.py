@@ -35,7 +35,7 @@ from fitrl.envs.config import SimConfig
 from fitrl.envs.tasks import FitRange, Task, decompose_fit_range, sample_batch_fits
 from fitrl.losses import MTSACLoss
 from fitrl.models.networks import make_actor, make_qvalue, network_kwargs
-from fitrl.training.config import batch_per_task, to_container, variation_config
+from fitrl.training.config import batch_per_task, episode_config, episode_mm, to_container, variation_config
 from fitrl.training.update import SACUpdater
 from fitrl.transforms.controller import DEFAULT_K_HAT, FVFCController
 from fitrl.transforms.methods import method_spec
@@ -117,10 +117,11 @@ def make_controller(settings: dict) -> FVFCController:
 
 def make_env(cfg: DictConfig, setup: TaskSetup, *, num_envs: int, seed: int,
              slot_tasks: Sequence[int] | None = None, extra_transforms: Sequence = ()):
-    """The training env (:func:`fitrl.transforms.agent_env.make_agent_env`)."""
+    """The training env (:func:`fitrl.transforms.agent_env.make_agent_env`), episodes of ``env.episode``."""
     from fitrl.transforms.agent_env import make_agent_env
 
     return make_agent_env(setup.train, num_envs, controller=make_controller(controller_settings(cfg, setup)),
+                          config=SimConfig(episode=episode_config(cfg)),
                           vision=cfg.env.vision, variation=variation_config(cfg), frames=int(cfg.env.frames),
                           task_encoding=setup.task_encoding, slot_tasks=slot_tasks,
                           fit_sampler=setup.fit_sampler, seed=seed, extra_transforms=list(extra_transforms))
@@ -214,7 +215,7 @@ def actor_meta(cfg: DictConfig, setup: TaskSetup, obs_shape, action_dim: int) ->
         "controller": controller_settings(cfg, setup),
         "env": {"vision": str(cfg.env.vision), "variation": str(cfg.env.variation),
                 "variation_overrides": to_container(cfg.env.variation_overrides) or {},
-                "frames": int(cfg.env.frames)},
+                "frames": int(cfg.env.frames), "episode": episode_mm(cfg)},
         "seed": int(cfg.seed),
     }
 
