@@ -43,3 +43,27 @@ def test_bad_episode_values_are_named(override, pattern):
 def test_unknown_episode_keys_are_refused():
     with pytest.raises(ConfigError, match="depth_mm"):
         load_config(overrides=["env.episode.depth_mm=3"])
+
+
+def test_fitrl_run_evaluates_constant_baselines_on_the_teachers_episodes(tmp_path, monkeypatch):
+    import json
+
+    from omegaconf import OmegaConf
+
+    from fitrl.evaluation import suite
+
+    cfg = load_config("tiny", ["env.episode.success_depth_mm=2.0"])
+    (tmp_path / "mtrl").mkdir()
+    (tmp_path / "mtrl" / "actor_meta.json").write_text(json.dumps(actor_meta(cfg, make_task_setup(cfg), (5, 4), 10)))
+    (tmp_path / "mtrl" / "actor.pt").write_bytes(b"")  # not read: only the constant baseline is evaluated
+    seen = []
+
+    def fake_evaluate(method, tasks, trials, **kw):
+        seen.append((method, kw.get("config")))
+        return [], []
+
+    monkeypatch.setattr(suite, "evaluate_method", fake_evaluate)
+    ev = OmegaConf.create({"trials": 1, "seed": 0, "variation": "none", "vision": "analytic", "groups": False,
+                           "sweep_points": 0, "sweep_trials": 1})
+    suite.evaluate_part(tmp_path, ev, "fbcc", echo=lambda *a: None)
+    assert seen and all(m == "fbcc" and c.episode.success_depth == pytest.approx(2e-3) for m, c in seen)
