@@ -61,8 +61,10 @@ buffer:
   storage: memmap      # memmap (files under the run folder) | lazy (RAM)
 
 selector:
-  mode: balanced       # Eq. 18: balanced | proportional (as printed) | uniform
+  mode: balanced       # Eq. 18: balanced | proportional (as printed) | uniform | difficulty (slots to the subtasks with lower recent success; needs collection.parallel_tasks=selector)
   warmup_mode: balanced  # used while warming up (fills every buffer; proportional alone locks on)
+  floor: 0.1           # difficulty: each subtask's least share of the episodes, in (0, 1/n]
+  ema: 0.05            # difficulty: rate of the per-subtask success average, per finished episode
 
 collection:
   mode: parallel       # sequential (one robot, one episode at a time) | parallel (N envs)

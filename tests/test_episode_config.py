@@ -67,3 +67,4 @@ def test_fitrl_run_evaluates_constant_baselines_on_the_teachers_episodes(tmp_pat
                            "sweep_points": 0, "sweep_trials": 1})
     suite.evaluate_part(tmp_path, ev, "fbcc", echo=lambda *a: None)
     assert seen and all(m == "fbcc" and c.episode.success_depth == pytest.approx(2e-3) for m, c in seen)
+

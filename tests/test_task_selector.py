@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from fitrl.collectors.task_selector import TaskSelector
+from fitrl.training.config import ConfigError, load_config, validate_config
 
 
 def test_proportional_matches_counts() -> None:
@@ -66,3 +67,50 @@ def test_errors() -> None:
         sel.select([1, 2, 3])
     with pytest.raises(ValueError, match=">= 0"):
         sel.select([1, -2, 3, 4])
+
+
+def test_difficulty_gives_harder_subtasks_more_slots_with_a_floor() -> None:
+    sel = TaskSelector(4, mode="difficulty", floor=0.1, ema=0.5, seed=0)
+    assert torch.allclose(sel.probabilities([0] * 4), torch.full((4,), 0.25, dtype=torch.float64))  # nothing seen
+    for j, s in ((0, False), (1, True), (2, True), (3, True)):
+        sel.record(j, s)
+    p = sel.probabilities([10] * 4)
+    assert p[0] == pytest.approx(0.1 + 0.6) and p[1:].tolist() == pytest.approx([0.1] * 3)  # floor holds
+    sel.record(0, True)  # ŝ_0 = 0.5 (ema 0.5)
+    assert sel.success_ema[0] == pytest.approx(0.5) and sel.outcomes == [2, 1, 1, 1]
+    assert sel.probabilities([10] * 4)[0] == pytest.approx(0.7)  # the only task with d > 0
+    sel.record(0, True)
+    sel.record(0, True)
+    assert float(sel.probabilities([10] * 4).sum()) == pytest.approx(1.0)
+    every = TaskSelector(2, mode="difficulty", seed=0)
+    every.record(0, True), every.record(1, True)
+    assert every.probabilities([1, 1]).tolist() == [0.5, 0.5]  # all solved: uniform
+    draws = torch.bincount(torch.tensor([sel.select([1] * 4) for _ in range(2000)]), minlength=4)
+    assert draws[0] > draws[1:].max() and draws.min() > 0
+
+
+def test_difficulty_state_round_trip_and_bad_floors() -> None:
+    sel = TaskSelector(3, mode="difficulty", seed=1)
+    sel.record(2, True)
+    other = TaskSelector(3, mode="difficulty", seed=5)
+    other.load_state_dict(sel.state_dict())
+    assert (other.success_ema, other.outcomes) == (sel.success_ema, sel.outcomes)
+    for bad in (0.0, -0.1, 0.5, float("nan")):
+        with pytest.raises(ValueError, match=r"floor=.*expected a number in \(0, 0.333333\]"):
+            TaskSelector(3, mode="difficulty", floor=bad)
+    with pytest.raises(ValueError, match="ema=0"):
+        TaskSelector(3, ema=0)
+    with pytest.raises(ValueError, match=r"task=3: expected an id in \[0, 3\)"):
+        sel.record(3, True)
+
+
+@pytest.mark.parametrize("overrides, pattern", [
+    (["selector.floor=0"], r"selector\.floor=0(\.0)?: expected a number in \(0\.0, 0\.25\]"),
+    (["selector.floor=0.3"], r"selector\.floor=0\.3"),
+    (["selector.ema=0"], r"selector\.ema=0"),
+    (["selector.mode=difficulty"], r"set collection\.parallel_tasks=selector"),
+])
+def test_selector_allocation_config_is_checked(overrides, pattern):
+    with pytest.raises(ConfigError, match=pattern):
+        validate_config(load_config(overrides=overrides))
+    validate_config(load_config(overrides=["selector.mode=difficulty", "collection.parallel_tasks=selector"]))

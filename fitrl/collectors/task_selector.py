@@ -11,7 +11,13 @@ a balanced data set, which that formula does not give. So three modes are offere
 * ``"proportional"``: Eq. 18 as printed (uniform while every buffer is empty); reported as an ablation.
   Note that from empty buffers it locks onto the first task drawn (a task with N = 0 has p = 0 once
   another has data), unless the buffers are pre-filled for every task (e.g. warm-up episodes);
-* ``"uniform"``: every task with probability 1/n.
+* ``"uniform"``: every task with probability 1/n;
+* ``"difficulty"``: Eq. 18 as an allocation of env slots to subtasks at each reset (the issue's
+  batched form): harder subtasks get more episodes, every task at least ``floor``:
+  ``p(T_j) = floor + (1 − n·floor) · d_j / Σ_i d_i`` with ``d_j = 1 − ŝ_j``, ŝ_j an exponential
+  moving average (rate ``ema``) of the success of T_j's finished training episodes
+  (:meth:`TaskSelector.record`); a task without a finished episode counts as d_j = 1, and when every
+  d_j is 0 the draw is uniform. ``floor`` must lie in (0, 1/n] (1/n: uniform).
 
 Example:
     >>> sel = TaskSelector(4, mode="balanced", seed=0)
@@ -19,6 +25,10 @@ Example:
     True
     >>> sum(sel.selection_counts)
     1
+    >>> hard = TaskSelector(2, mode="difficulty", floor=0.1, seed=0)
+    >>> hard.record(0, True); hard.record(1, False)
+    >>> [round(float(x), 2) for x in hard.probabilities([5, 5])]
+    [0.1, 0.9]
 """
 
 from __future__ import annotations
@@ -28,12 +38,12 @@ from typing import Any, Literal
 
 import torch
 
-from fitrl.common.validate import check_int
+from fitrl.common.validate import check_int, check_number
 
 __all__ = ["TaskSelector", "TASK_SELECTOR_MODES"]
 
-Mode = Literal["balanced", "proportional", "uniform"]
-TASK_SELECTOR_MODES: tuple[str, ...] = ("balanced", "proportional", "uniform")
+Mode = Literal["balanced", "proportional", "uniform", "difficulty"]
+TASK_SELECTOR_MODES: tuple[str, ...] = ("balanced", "proportional", "uniform", "difficulty")
 
 
 class TaskSelector:
@@ -41,9 +51,11 @@ class TaskSelector:
 
     Args:
         num_tasks: ``n`` (>= 1).
-        mode: ``"balanced"`` | ``"proportional"`` | ``"uniform"``.
+        mode: ``"balanced"`` | ``"proportional"`` | ``"uniform"`` | ``"difficulty"``.
         seed: seeds a private ``torch.Generator`` (ignored when ``generator`` is given).
         generator: an explicit generator (its state is saved by :meth:`state_dict`).
+        floor: ``difficulty``: every task's least probability, in (0, 1/n].
+        ema: ``difficulty``: the success average's rate per finished episode, in (0, 1].
 
     Attributes:
         selection_counts: how many times each task was chosen (for logging).
@@ -55,12 +67,22 @@ class TaskSelector:
         mode: Mode = "balanced",
         seed: int | None = None,
         generator: torch.Generator | None = None,
+        floor: float = 0.1,
+        ema: float = 0.05,
     ) -> None:
         check_int("num_tasks", num_tasks, lo=1)
         if mode not in TASK_SELECTOR_MODES:
             raise ValueError(f"unknown task selector mode {mode!r}; choose one of {TASK_SELECTOR_MODES}.")
+        top = 1.0 / num_tasks
+        if not (isinstance(floor, (int, float)) and 0.0 < floor <= top + 1e-12):  # False for NaN
+            raise ValueError(f"floor={floor!r}: every task needs a share > 0 of the slots; expected a number in "
+                             f"(0, {top:g}] (1/n for n = {num_tasks} tasks: uniform)")
+        check_number("ema", ema, lo=0.0, hi=1.0, open_lo=True)
         self.num_tasks = num_tasks
         self.mode: str = mode
+        self.floor, self.ema = float(floor), float(ema)
+        self.success_ema: list[float] = [0.0] * num_tasks  # ŝ_j (difficulty)
+        self.outcomes: list[int] = [0] * num_tasks  # finished episodes recorded per task
         if generator is None:
             generator = torch.Generator()
             generator.manual_seed(int(seed) if seed is not None else int(torch.seed() % 2**63))
@@ -74,6 +96,12 @@ class TaskSelector:
             return torch.full((self.num_tasks,), 1.0 / self.num_tasks, dtype=torch.float64)
         if self.mode == "proportional":
             return c / c.sum()
+        if self.mode == "difficulty":
+            s = torch.tensor(self.success_ema, dtype=torch.float64)
+            d = torch.where(torch.tensor(self.outcomes) > 0, 1.0 - s, torch.ones_like(s)).clamp(min=0.0)
+            if float(d.sum()) <= 0.0:
+                return torch.full((self.num_tasks,), 1.0 / self.num_tasks, dtype=torch.float64)
+            return self.floor + (1.0 - self.num_tasks * self.floor) * d / d.sum()
         is_min = (c == c.min()).double()  # balanced: uniform over the argmin set
         return is_min / is_min.sum()
 
@@ -85,6 +113,15 @@ class TaskSelector:
         return task
 
     __call__ = select
+
+    def record(self, task: int, success: bool) -> None:
+        """A finished training episode of ``task``: updates ŝ_task (the first one sets it)."""
+        j = int(task)
+        if not 0 <= j < self.num_tasks:
+            raise ValueError(f"task={task!r}: expected an id in [0, {self.num_tasks})")
+        x = 1.0 if success else 0.0
+        self.success_ema[j] = x if self.outcomes[j] == 0 else self.success_ema[j] + self.ema * (x - self.success_ema[j])
+        self.outcomes[j] += 1
 
     def _check_counts(self, counts: Sequence[int]) -> torch.Tensor:
         c = torch.as_tensor(list(counts), dtype=torch.float64)
@@ -101,6 +138,8 @@ class TaskSelector:
             "mode": self.mode,
             "selection_counts": list(self.selection_counts),
             "rng_state": self.generator.get_state(),
+            "success_ema": list(self.success_ema),
+            "outcomes": list(self.outcomes),
         }
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
@@ -112,6 +151,8 @@ class TaskSelector:
             )
         self.selection_counts = [int(x) for x in state["selection_counts"]]
         self.generator.set_state(state["rng_state"])
+        self.success_ema = [float(x) for x in state.get("success_ema", [0.0] * self.num_tasks)]
+        self.outcomes = [int(x) for x in state.get("outcomes", [0] * self.num_tasks)]
 
     def __repr__(self) -> str:
         return f"TaskSelector(num_tasks={self.num_tasks}, mode={self.mode!r}, selection_counts={self.selection_counts})"

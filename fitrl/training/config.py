@@ -263,6 +263,13 @@ def validate_config(cfg: DictConfig) -> DictConfig:
                           f"hold one mini-batch")
     _choice("selector.mode", cfg.selector.mode, TASK_SELECTOR_MODES)
     _choice("selector.warmup_mode", cfg.selector.warmup_mode, TASK_SELECTOR_MODES)
+    _num("selector.ema", cfg.selector.ema, 0.0, 1.0, open_lo=True)
+    n_tasks = len(cfg.tasks) if cfg.algo == "mtsac" else 1
+    _num("selector.floor", cfg.selector.floor, 0.0, 1.0 / max(1, n_tasks), open_lo=True)
+    if (cfg.selector.mode == "difficulty" and cfg.algo == "mtsac" and cfg.collection.mode == "parallel"
+            and cfg.collection.parallel_tasks != "selector"):
+        raise ConfigError("selector.mode=difficulty allocates env slots at each reset: set "
+                          "collection.parallel_tasks=selector (round_robin slots never ask the selector)")
     co = cfg.collection
     _choice("collection.mode", co.mode, COLLECTION_MODES)
     _int("collection.num_envs", co.num_envs, 1)

@@ -168,7 +168,8 @@ def make_buffers(cfg: DictConfig, num_tasks: int, scratch_dir: str | os.PathLike
 
 
 def make_selector(cfg: DictConfig, num_tasks: int, seed: int, mode: str | None = None) -> TaskSelector:
-    return TaskSelector(num_tasks, mode=mode or cfg.selector.mode, seed=seed)
+    return TaskSelector(num_tasks, mode=mode or cfg.selector.mode, seed=seed, floor=float(cfg.selector.floor),
+                        ema=float(cfg.selector.ema))
 
 
 def frames_per_batch(cfg: DictConfig) -> int:

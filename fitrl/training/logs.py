@@ -120,6 +120,7 @@ class EpisodeStats:
 
     def __init__(self, task_names: Sequence[str]) -> None:
         self.names = list(task_names)
+        self.last: list[tuple[int, float]] = []
         self.reset()
         self.total = [0] * len(self.names)
 
@@ -130,11 +131,13 @@ class EpisodeStats:
         """Record the completed episodes of a flat batch; returns how many completed."""
         done = data.get(("next", "done")).reshape(-1)
         if not bool(done.any()):
+            self.last = []
             return 0
         tid = data.get("task_id").reshape(-1)[done].tolist()
         ret = data.get(("next", "episode_reward")).reshape(-1)[done].tolist()
         length = data.get(("next", "step_count")).reshape(-1)[done].tolist()
         succ = data.get(("next", "info", "success")).reshape(-1)[done].float().tolist()
+        self.last = list(zip(tid, succ))  # this batch's finished episodes: (task id, success)
         for j, r, n, s in zip(tid, ret, length, succ):
             self.acc["return"][j].append(r)
             self.acc["length"][j].append(n)

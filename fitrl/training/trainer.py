@@ -108,6 +108,8 @@ class Trainer:
         k = data.numel()
         self.run.step += k
         self.episodes.add(data)
+        for j, success in self.episodes.last:  # recent success per task (selector.mode=difficulty)
+            self.selector.record(j, success > 0.5)
         extend_by_task(self.buffers, data.select(*STORE_KEYS))  # routed by task_id
         self.policy.warming_up = warming_up(self.run.step, int(self.cfg.warmup_steps), self.buffers)
         return k
