@@ -24,6 +24,9 @@ env:
   variation: realistic # none | realistic | one factor name (fitrl.envs.variation.FACTORS)
   variation_overrides: {}  # range overrides, e.g. {friction: [0.1, 0.3]}
   frames: 5            # m, Eq. 16
+  episode:             # episode geometry (docs/episode_geometry.md; fitrl.envs.config.EpisodeConfig), mm
+    success_depth_mm: 3.6  # H: success once the peg bottom is this deep below the hole mouth (reconstructed from Tables 4-5)
+    start_gap_mm: 0.2      # peg bottom above the hole mouth at reset
 
 controller:            # Eq. 14 (fitrl.transforms.controller)
   k_hat: null          # 10 gains; null: DEFAULT_K_HAT (FVFC-CP). mdrl uses k_hat[:6] and k_V = 0
@@ -44,7 +47,7 @@ loss:
   lr_alpha: 3.0e-4
   alpha_init: 0.01     # 1.0 kept the policy near uniform (entropy 6.7 -> 5.9 nats over 20k steps)
   target_entropy: auto # auto = -dim(a), or a number
-  loss_function: smooth_l1
+  loss_function: smooth_l1  # critic distance: smooth_l1 (TorchRL SACLoss default; Huber, linear beyond 1) | l2 (Eq. 19, squared error) | l1. Not measured against l2 on this task: a deliberate departure from Eq. 19
   pcgrad: true         # Eq. 20 over per-task actor and critic gradients (mtsac only)
   pcgrad_reduction: mean  # mean | sum (PCGrad paper Alg. 1)
   pcgrad_scope: joint  # joint (both critics' gradients together) | per_critic (Eq. 20 per critic, as the paper)
@@ -58,8 +61,10 @@ buffer:
   storage: memmap      # memmap (files under the run folder) | lazy (RAM)
 
 selector:
-  mode: balanced       # Eq. 18: balanced | proportional (as printed) | uniform
+  mode: balanced       # Eq. 18: balanced | proportional (as printed) | uniform | difficulty (slots to the subtasks with lower recent success; needs collection.parallel_tasks=selector)
   warmup_mode: balanced  # used while warming up (fills every buffer; proportional alone locks on)
+  floor: 0.1           # difficulty: each subtask's least share of the episodes, in (0, 1/n]
+  ema: 0.05            # difficulty: rate of the per-subtask success average, per finished episode
 
 collection:
   mode: parallel       # sequential (one robot, one episode at a time) | parallel (N envs)
