@@ -129,15 +129,19 @@ def main(argv: list[str] | None = None) -> int:
         jobs.append(Job(f"eval-{k}", _py(__file__, "--which", args.which, "--eval-one", str(run), "fvfc-mtrl",
                                          str(args.trials), str(args.eval_seed), str(root / f"eval-{k}.json")),
                         deps=deps, log=root / f"eval-{k}.log"))
-        if args.distill:
+        if args.distill and (run / "student-buffer" / "actor_meta.json").exists():
+            deps_student: tuple[str, ...] = ()  # distilled in an earlier call
+        elif args.distill:
+            deps_student = (f"distill-{k}",)
             jobs.append(Job(f"distill-{k}", _py("-m", "fitrl", "distill", str(run), "--out", str(run / "student-buffer"),
                                                 "--dagger-rounds", "0", "--seed", str(k), "--json"),
                             deps=deps, log=root / f"distill-{k}.log"))
+        if args.distill:
             jobs.append(Job(f"eval-student-{k}", _py(__file__, "--which", "best", *(["--eval-groups"] if args.groups else []),
                                                      "--eval-one",
                                                      str(run / "student-buffer"), "fvfc-mtrl-pd", str(args.trials),
                                                      str(args.eval_seed), str(root / f"eval-student-{k}.json")),
-                            deps=(f"distill-{k}",), log=root / f"eval-student-{k}.log"))
+                            deps=deps_student, log=root / f"eval-student-{k}.log"))
     root.mkdir(parents=True, exist_ok=True)
     run_jobs(jobs, max_parallel=args.jobs, echo=lambda m: print(m, file=sys.stderr))
     teacher = {k: json.loads((root / f"eval-{k}.json").read_text())["success"] for k in seeds}
