@@ -14,7 +14,7 @@ import numpy as np
 from fitrl.common.io import first_bad_jsonl_line, write_text_atomic
 from fitrl.report import paper_numbers as P
 from fitrl.report.figures import fig7, fig8, fig9, fig10, fig_sweep
-from fitrl.report.tables import force_table, load_results, summary_table, table3, table6
+from fitrl.report.tables import budgets, force_table, load_results, summary_table, table3, table6
 
 __all__ = ["check_inputs", "summary_table", "write_report"]
 
@@ -74,7 +74,7 @@ def write_report(root: str | Path) -> Path:
         f"Run folder `{root}`; evaluation: {res['trials']} trials per cell, seed {res['seed']}, variation "
         f"`{res['variation']}`, vision `{res['vision']}`. **Our numbers are from the MuJoCo simulator; the "
         "paper's columns are its real-robot numbers (UR10), for orientation only.**", "",
-        "## Table 3 — reward / success per subtask", "", table3(res), "",
+        "## Table 3 — reward / success per subtask", "", table3(res, budgets(root)), "",
         "## Table 4 — max contact forces and control steps, subtask T2 (successful trials)", "",
         force_table(res, "T2", P.TABLE4_T2), "",
         "## Table 5 — max contact forces and control steps, subtask T4 (successful trials)", "",

@@ -9,7 +9,8 @@ import numpy as np
 
 from fitrl.report import paper_numbers as P
 
-__all__ = ["COLOR", "LABEL", "METHOD_ORDER", "TASKS", "force_table", "load_results", "summary_table", "table3", "table6"]
+__all__ = ["COLOR", "LABEL", "METHOD_ORDER", "TASKS", "budgets", "force_table", "load_results", "summary_table", "table3",
+           "table6"]
 
 METHOD_ORDER = ("fbcc", "mdrl", "fvfc-cp", "fvfc-strl", "dr", "fvfc-mtrl", "fvfc-mtrl-pd")
 
@@ -48,15 +49,62 @@ def load_results(root: Path) -> dict:
 
 
 
+#: run folders of a ``fitrl run`` whose ``summary.json`` counts each learned method's env steps
+_RUNS = {"fvfc-mtrl": ("mtrl",), "dr": ("dr",), "mdrl": ("mdrl-T1", "mdrl-T2", "mdrl-T3", "mdrl-T4"),
+         "fvfc-strl": ("strl-T1", "strl-T2", "strl-T3", "strl-T4")}
+
+
+def _read_json(f: Path) -> dict | None:
+    try:
+        d = json.loads(f.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None
+    return d if isinstance(d, dict) else None
+
+
+def budgets(root: Path) -> dict[str, str]:
+    """What each method of a ``fitrl run`` folder cost to make (issue: every baseline's budget in the table).
+
+    Learned methods: env steps per training run (``summary.json``); the student: the transitions it is
+    distilled from and the DAgger episodes; FBCC: its gain search's episodes (``configs/gains/fbcc.yaml``);
+    FVFC-CP: k̂, a constant of the method.
+    """
+    root = Path(root)
+    out: dict[str, str] = {"fvfc-cp": "k̂ (constant, no tuning)"}
+    for m, names in _RUNS.items():
+        steps = {n: s.get("steps") for n in names if (s := _read_json(root / n / "summary.json"))}
+        if steps:
+            parts = [f"{int(v) // 1000}k" if isinstance(v, (int, float)) else "?" for v in steps.values()]
+            out[m] = (f"{' + '.join(parts)} env steps" if len(parts) > 1 else f"{parts[0]} env steps")
+    dist = _read_json(root / "mtrl" / "student" / "distill.json")
+    if dist:
+        rounds = int(dist.get("dagger_rounds") or 0)
+        out["fvfc-mtrl-pd"] = (f"{int(dist.get('samples', 0)) // 1000}k buffer transitions"
+                               + (f", {rounds} DAgger round(s)" if rounds else ", no new env steps"))
+    try:
+        from fitrl.transforms.methods import load_gains_file
+
+        search = load_gains_file("fbcc").get("search") or {}
+        if "episodes" in search:
+            out["fbcc"] = f"gain search, {int(search['episodes'])} episodes"
+    except (OSError, ValueError):
+        pass
+    return out
+
+
 def _fmt(v, p=2, pct=False):
     if v is None:
         return "–"
     return f"{100 * v:.{p}f}%" if pct else f"{v:.{p}f}"
 
 
-def table3(res: dict) -> str:
+def table3(res: dict, budget: dict[str, str] | None = None) -> str:
+    """Table 3 (reward / success per subtask); with ``budget`` (:func:`budgets`) a column of what each
+    method cost to make."""
     rows = {(r["method"], r["task"]): r for r in res["subtasks"]}
-    head = "| Algorithm | E-(1) | E-(2) | E-(3) | E-(4) | Average | paper (real robot) average |\n|---|---|---|---|---|---|---|"
+    extra = " budget |" if budget is not None else ""
+    head = ("| Algorithm | E-(1) | E-(2) | E-(3) | E-(4) | Average | paper (real robot) average |" + extra
+            + "\n|---|---|---|---|---|---|---|" + ("---|" if budget is not None else ""))
     lines = [head]
     for m in METHOD_ORDER:
         cells = [rows.get((m, t)) for t in TASKS]
@@ -67,7 +115,8 @@ def table3(res: dict) -> str:
         avg = f"{np.mean([c['mean_reward'] for c in ok]):.1f} / {100 * np.mean([c['success_rate'] for c in ok]):.1f}%"
         paper = P.TABLE3.get(m)
         ptxt = f"{paper[4][0]} / {paper[4][1]}%" if paper else "not in paper"
-        lines.append(f"| {LABEL[m]} | " + " | ".join(txt) + f" | {avg} | {ptxt} |")
+        btxt = f" {budget.get(m, '–')} |" if budget is not None else ""
+        lines.append(f"| {LABEL[m]} | " + " | ".join(txt) + f" | {avg} | {ptxt} |" + btxt)
     return "\n".join(lines)
 
 
