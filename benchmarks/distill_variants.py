@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> int:
         student = out_root / f"dagger{r}"
         deps: tuple[str, ...] = ()
         if not (student / "actor_meta.json").exists():
-            jobs.append(Job(f"distill-{r}", (sys.executable, "-m", "fitrl", "distill", str(teacher), "--out", str(student),
+            jobs.append(Job(f"distill-{r}", (sys.executable, "-m", "fitrl", "distill", str(teacher), "--out", str(student.resolve()),
                                              "--dagger-rounds", str(r), "--dagger-episodes", str(args.dagger_episodes),
                                              "--seed", str(args.distill_seed), "--json"),
                             log=out_root / f"distill-{r}.log"))

@@ -133,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
             deps_student: tuple[str, ...] = ()  # distilled in an earlier call
         elif args.distill:
             deps_student = (f"distill-{k}",)
-            jobs.append(Job(f"distill-{k}", _py("-m", "fitrl", "distill", str(run), "--out", str(run / "student-buffer"),
+            jobs.append(Job(f"distill-{k}", _py("-m", "fitrl", "distill", str(run), "--out", str((run / "student-buffer").resolve()),
                                                 "--dagger-rounds", "0", "--seed", str(k), "--json"),
                             deps=deps, log=root / f"distill-{k}.log"))
         if args.distill:
