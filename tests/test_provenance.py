@@ -83,3 +83,17 @@ def test_docstring_example():
     import fitrl.common.provenance as mod
 
     assert doctest.testmod(mod).failed == 0
+
+
+def test_an_untracked_result_file_leaves_the_commit_clean_other_changes_do_not(tmp_path):
+    def git(*a):
+        subprocess.run(["git", *a], cwd=tmp_path, check=True, capture_output=True)
+
+    git("init", "-q")
+    git("-c", "user.email=a@b", "-c", "user.name=a", "commit", "-q", "--allow-empty", "-m", "x")
+    assert not git_commit(tmp_path).endswith("-dirty")
+    (tmp_path / "benchmarks" / "results").mkdir(parents=True)
+    (tmp_path / "benchmarks" / "results" / "seeds_default.json").write_text("{}")
+    assert not git_commit(tmp_path).endswith("-dirty")  # another benchmark's fresh output
+    (tmp_path / "benchmarks" / "new_script.py").write_text("print(1)")
+    assert git_commit(tmp_path).endswith("-dirty")  # untracked code is a change

@@ -10,8 +10,9 @@ block and writes the file atomically (a kill mid-write never leaves half a file)
      "python": "3.12.3", "torch": "2.13.0", "torchrl": "...", "mujoco": "..."}
 
 ``commit`` is ``git rev-parse HEAD`` of the checkout this file lives in, with ``-dirty`` appended when
-``git status --porcelain`` lists anything (modified, staged or untracked files), and ``None`` outside
-a git checkout (or without git). ``cores.total`` is ``os.cpu_count()``, ``cores.usable`` the CPUs this
+``git status --porcelain`` lists anything (modified, staged or untracked files) other than untracked
+result files under ``benchmarks/results/`` (a sibling benchmark's fresh output is not a code change),
+and ``None`` outside a git checkout (or without git). ``cores.total`` is ``os.cpu_count()``, ``cores.usable`` the CPUs this
 process may run on (``os.sched_getaffinity``). Package versions come from the installed metadata
 (``importlib.metadata``), so nothing heavy is imported; ``None`` where a package is not installed.
 
@@ -85,8 +86,23 @@ def git_commit(root: str | os.PathLike | None = None) -> str | None:
     sha = _git("rev-parse", "HEAD", cwd=root)
     if not sha:
         return None
-    status = _git("status", "--porcelain", cwd=root)
-    return sha + "-dirty" if status else sha  # status None (git failed): report the sha alone
+    status = _git("status", "--porcelain", "--untracked-files=all", cwd=root)
+    changes = [ln for ln in (status or "").splitlines() if not _is_new_result(ln)]
+    return sha + "-dirty" if changes else sha  # status None (git failed): report the sha alone
+
+
+#: untracked files here are other benchmarks' fresh results, not code: they leave a commit clean
+RESULTS_DIR = "benchmarks/results/"
+
+
+def _is_new_result(porcelain_line: str) -> bool:
+    """``?? benchmarks/results/<file>.json``: an untracked result file (``git status --porcelain``).
+
+    >>> _is_new_result("?? benchmarks/results/seeds_default.json"), _is_new_result(" M fitrl/envs/peg_env.py")
+    (True, False)
+    """
+    return (porcelain_line.startswith("?? ") and porcelain_line[3:].startswith(RESULTS_DIR)
+            and porcelain_line.endswith(".json") and "/" not in porcelain_line[3 + len(RESULTS_DIR):])
 
 
 def _command(argv: Sequence[str]) -> str:
