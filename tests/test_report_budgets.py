@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from fitrl.report.tables import budgets, table3
 
 
@@ -26,7 +28,8 @@ def test_budgets_come_from_the_run_folders(tmp_path):
     assert b["fbcc"].startswith("gain search, ") and b["fbcc"].endswith(" episodes")  # configs/gains/fbcc.yaml
     assert "fvfc-strl" not in b  # no strl run folders
     (tmp_path / "dr" / "summary.json").write_text("{not json")
-    assert "dr" not in budgets(tmp_path)  # a damaged summary is left out, not guessed
+    with pytest.raises(ValueError, match=r"dr/summary\.json is not a JSON file"):
+        budgets(tmp_path)  # a damaged summary is refused by name, not guessed
 
 
 def test_table3_gets_the_column_only_when_asked():

@@ -493,7 +493,7 @@ def test_every_operation_reads_what_it_should(reads_per_operation):
     assert r["evaluate student --which final"] == {"mtrl/student/actor_meta.json", "mtrl/student/actor.pt"}
     assert r["evaluate's load_actor(mtrl, final)"] == {"mtrl/actor_meta.json", "mtrl/actor.pt"}
     assert {"eval/results.json", "eval/traces.npz", "mtrl/logs/eval.jsonl", "mtrl/student/distill.json",
-            "stages.json"} <= r["report"]
+            "stages.json", "mtrl/summary.json"} <= r["report"]
 
 
 def test_a_payload_in_any_file_an_operation_reads_is_refused_naming_it(pipeline_folder, reads_per_operation,
@@ -541,8 +541,9 @@ def test_payloads_in_every_file_no_operation_reads_are_ignored(pipeline_folder, 
     read = {f for seen in reads_per_operation.values() for f in seen}
     unread = sorted(p.relative_to(work).as_posix() for p in work.rglob("*") if p.is_file()
                     and p.relative_to(work).as_posix() not in read)
-    # what is written for people and other tools, never read back by these four
-    assert {"mtrl/summary.json", "mtrl/run.json", "mtrl/checkpoints/best.pt"} <= set(unread)
+    # what is written for people and other tools, never read back by these four (the report reads
+    # summary.json for Table 3's budget column)
+    assert {"mtrl/run.json", "mtrl/checkpoints/best.pt"} <= set(unread)
     for k, rel in enumerate(unread):
         (work / rel).write_bytes(payloads[k % 2])
     hits: list[str] = []

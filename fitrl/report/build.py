@@ -65,6 +65,7 @@ def write_report(root: str | Path) -> Path:
     root = Path(root)
     res = load_results(root)
     check_inputs(root)
+    budget = budgets(root)  # reads (and checks) the run summaries before anything is written
     out = root / "report"
     out.mkdir(exist_ok=True)
     figs = [fig7(root, out), fig8(root, out), fig9(root, out), fig10(root, out), fig_sweep(res, out)]
@@ -74,7 +75,7 @@ def write_report(root: str | Path) -> Path:
         f"Run folder `{root}`; evaluation: {res['trials']} trials per cell, seed {res['seed']}, variation "
         f"`{res['variation']}`, vision `{res['vision']}`. **Our numbers are from the MuJoCo simulator; the "
         "paper's columns are its real-robot numbers (UR10), for orientation only.**", "",
-        "## Table 3 — reward / success per subtask", "", table3(res, budgets(root)), "",
+        "## Table 3 — reward / success per subtask", "", table3(res, budget), "",
         "## Table 4 — max contact forces and control steps, subtask T2 (successful trials)", "",
         force_table(res, "T2", P.TABLE4_T2), "",
         "## Table 5 — max contact forces and control steps, subtask T4 (successful trials)", "",

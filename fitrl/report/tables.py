@@ -55,11 +55,17 @@ _RUNS = {"fvfc-mtrl": ("mtrl",), "dr": ("dr",), "mdrl": ("mdrl-T1", "mdrl-T2", "
 
 
 def _read_json(f: Path) -> dict | None:
-    try:
-        d = json.loads(f.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+    """``f`` as a JSON object; None if it does not exist; a ValueError naming it if it is anything else."""
+    if not f.exists():
         return None
-    return d if isinstance(d, dict) else None
+    try:
+        d = json.loads(f.read_bytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise ValueError(f"{f} is not a JSON file ({type(e).__name__}); it is written by `fitrl train` / "
+                         "`fitrl distill`: restore it from that run (nothing in it was unpickled)") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{f} is not a JSON object; restore it from the run that wrote it")
+    return d
 
 
 def budgets(root: Path) -> dict[str, str]:
@@ -67,7 +73,8 @@ def budgets(root: Path) -> dict[str, str]:
 
     Learned methods: env steps per training run (``summary.json``); the student: the transitions it is
     distilled from and the DAgger episodes; FBCC: its gain search's episodes (``configs/gains/fbcc.yaml``);
-    FVFC-CP: k̂, a constant of the method.
+    FVFC-CP: k̂, a constant of the method. A damaged ``summary.json`` / ``distill.json`` is a ValueError
+    naming it (JSON only: nothing is unpickled).
     """
     root = Path(root)
     out: dict[str, str] = {"fvfc-cp": "k̂ (constant, no tuning)"}
