@@ -28,7 +28,7 @@ def test_budgets_come_from_the_run_folders(tmp_path):
     assert b["fbcc"].startswith("gain search, ") and b["fbcc"].endswith(" episodes")  # configs/gains/fbcc.yaml
     assert "fvfc-strl" not in b  # no strl run folders
     (tmp_path / "dr" / "summary.json").write_text("{not json")
-    with pytest.raises(ValueError, match=r"dr/summary\.json is not a JSON file"):
+    with pytest.raises(ValueError, match=r"dr/summary\.json is not a JSON object"):
         budgets(tmp_path)  # a damaged summary is refused by name, not guessed
 
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 import argparse
 import json
 
-from fitrl.cli.physics import _NEGATIVE_VALUES, floats
+from fitrl.cli.physics import NEGATIVE_VALUES, check_chamfer_mm, floats
 from fitrl.common.io import json_safe
-from fitrl.envs.config import MAX_ABS_FIT, GeometryConfig
+from fitrl.envs.config import MAX_ABS_FIT
 from fitrl.envs.tasks import FitRange, Task, batch_groups, decompose_fit_range
 from fitrl.envs.variation import VariationConfig
 from fitrl.evaluation.evaluate import evaluate_method, format_rows, select_tasks
@@ -88,10 +88,7 @@ def fit_tasks(fits_mm: list[float], chamfer_mm: float | None = None, deform_um: 
         if not -limit <= f <= limit:  # False for NaN
             raise ValueError(f"--fits: {f!r} mm outside the contact model's validated range [-{limit:g}, {limit:g}] mm")
     geometry: dict = {}
-    if chamfer_mm is not None:
-        top = min(1.0, GeometryConfig().wall_thickness * 1e3)
-        if not 0.0 <= chamfer_mm <= top:
-            raise ValueError(f"--chamfer-mm={chamfer_mm!r}: expected a number in [0, {top:g}] mm")
+    if check_chamfer_mm(chamfer_mm) is not None:
         geometry["chamfer"] = float(chamfer_mm) * 1e-3
     if deform_um is not None:
         if not 0.0 < deform_um <= 100.0:
@@ -121,7 +118,7 @@ def add_parser(sub) -> None:
     p.add_argument("--method", default="fvfc-cp,fbcc", help=f"comma-separated, of: {', '.join(METHODS)}")
     p.add_argument("--tasks", default=None, help="subtasks E1-E4 (named T1..T4; default all four)")
     p.add_argument("--groups", default=None, help="batch groups instead of subtasks, e.g. G1,G2,...,G8")
-    p._negative_number_matcher = _NEGATIVE_VALUES  # --fits -0.037,0.013 is a value, not an option
+    p._negative_number_matcher = NEGATIVE_VALUES  # --fits -0.037,0.013 is a value, not an option
     p.add_argument("--fits", type=floats, default=None,
                    help="fit amounts f = d_hole - d_peg in mm instead of subtasks, e.g. -0.037,0.013 (one cell each)")
     p.add_argument("--chamfer-mm", type=float, default=None, help="with --fits: the hole's chamfer in mm (0: none, G7)")

@@ -26,18 +26,26 @@ def floats(text: str) -> list[float]:
 
 # argparse takes "-0.02,-0.03" for an option (its negative-number pattern covers single numbers only);
 # this parser has no option that starts with "-<digit>", so any such token is a value.
-_NEGATIVE_VALUES = re.compile(r"^-\.?\d")
+NEGATIVE_VALUES = re.compile(r"^-\.?\d")
+
+
+def check_chamfer_mm(value: float | None) -> float | None:
+    """``--chamfer-mm`` within GeometryConfig's chamfer range (in mm), or None; else a ValueError naming it."""
+    from fitrl.envs.config import GeometryConfig
+
+    top = min(1.0, GeometryConfig().wall_thickness * 1e3)
+    if value is not None and not 0.0 <= value <= top:  # False for NaN
+        raise ValueError(f"--chamfer-mm={value!r}: expected a number in [0, {top:g}] mm")
+    return value
 
 
 def _run(args: argparse.Namespace) -> int:
-    from fitrl.envs.config import MAX_EDGE_BREAK, GeometryConfig
+    from fitrl.envs.config import MAX_EDGE_BREAK
     from fitrl.evaluation.physics_check import check_start, descent_config, format_table, run_physics_check
 
     if not args.fits:
         raise ValueError("--fits: expected at least one fit amount (mm)")
-    max_chamfer = min(1.0, GeometryConfig().wall_thickness * 1e3)  # GeometryConfig's chamfer range, in mm
-    if args.chamfer_mm is not None and not 0.0 <= args.chamfer_mm <= max_chamfer:  # False for NaN
-        raise ValueError(f"--chamfer-mm={args.chamfer_mm!r}: expected a number in [0, {max_chamfer:g}] mm")
+    check_chamfer_mm(args.chamfer_mm)
     for flag, value in (("--edge-break-mm", args.edge_break_mm), ("--peg-edge-break-mm", args.peg_edge_break_mm),
                         ("--hole-edge-break-mm", args.hole_edge_break_mm)):
         if value is not None and not (isinstance(value, float) and 0.0 <= value <= MAX_EDGE_BREAK * 1e3):
@@ -52,7 +60,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def add_parser(sub) -> None:
     p = sub.add_parser("physics", help="validate the contact model with straight descents")
-    p._negative_number_matcher = _NEGATIVE_VALUES  # --fits -0.02,-0.03 is a value, not an option
+    p._negative_number_matcher = NEGATIVE_VALUES  # --fits -0.02,-0.03 is a value, not an option
     p.add_argument("--fits", type=floats, default=[0.005, 0.02, 0.04, -0.005, -0.01, -0.02, -0.03, -0.04],
                    help="fit amounts f = d_hole - d_peg in mm, comma-separated")
     p.add_argument("--offset-mm", type=float, default=0.0, help="initial lateral offset (x) in mm")

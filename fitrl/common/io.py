@@ -67,6 +67,23 @@ def save_torch_atomic(obj: Any, path: str | os.PathLike) -> Path:
     return atomic_write(path, lambda f: torch.save(obj, f))
 
 
+def read_json_object(path: str | os.PathLike, advice: str, error: type[Exception] = ValueError) -> dict:
+    """A JSON object from ``path`` (UTF-8, JSON only: nothing is unpickled); anything else raises
+    ``error`` naming the file and ``advice`` (what to do about it)."""
+    f = Path(path)
+    try:
+        text = f.read_bytes().decode("utf-8")
+    except UnicodeDecodeError:
+        raise error(f"{f} is not a text file (damaged?): {advice}") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as e:
+        raise error(f"{f} is not a JSON object ({str(e).splitlines()[0]}): {advice}") from None
+    if not isinstance(obj, dict):
+        raise error(f"{f} holds a JSON {type(obj).__name__}, not an object: {advice}")
+    return obj
+
+
 def first_bad_jsonl_line(text: str) -> int | None:
     """1-based number of the first line of JSON-lines ``text`` that is neither blank nor a JSON object."""
     for k, line in enumerate(text.splitlines(), 1):

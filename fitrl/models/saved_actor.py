@@ -19,7 +19,6 @@ Example:
 
 from __future__ import annotations
 
-import json
 import os
 import pickle
 from pathlib import Path
@@ -27,7 +26,7 @@ from typing import Any, Callable, Sequence
 
 import torch
 
-from fitrl.common.io import save_torch_atomic, write_json_atomic
+from fitrl.common.io import read_json_object, save_torch_atomic, write_json_atomic
 from tensordict import TensorDictBase
 from torchrl.envs import ExplorationType, set_exploration_type
 
@@ -63,7 +62,7 @@ def save_actor(run_dir: str | os.PathLike, actor: torch.nn.Module, meta: dict, w
     f = run_dir / WEIGHT_FILES[which]
     save_torch_atomic({k: v.detach().clone() for k, v in actor.state_dict().items()}, f)
     meta_file = run_dir / META_FILE
-    cur = (_read_json_object(meta_file, "move it aside; it is rewritten from the run's config")
+    cur = (read_json_object(meta_file, "move it aside; it is rewritten from the run's config")
            if meta_file.exists() else dict(meta))
     cur.update({k: v for k, v in meta.items() if k != "weights"})
     cur.setdefault("weights", {})[which] = {"file": f.name, **info}
@@ -95,17 +94,6 @@ def load_tensor_file(f: str | os.PathLike, advice: str, error: type[Exception] =
         raise error(f"{f} is damaged (truncated?) and cannot be read ({_first_line(e)}): {advice}") from None
 
 
-def _read_json_object(f: Path, advice: str) -> dict:
-    """A JSON object from ``f`` (UTF-8); anything else is a ``ValueError`` naming ``f`` and ``advice``."""
-    try:
-        obj = json.loads(f.read_bytes().decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{f} is not a JSON file ({_first_line(e)}): {advice}") from None
-    if not isinstance(obj, dict):
-        raise ValueError(f"{f} holds a JSON {type(obj).__name__}, not an object: {advice}")
-    return obj
-
-
 def read_meta(run_dir: str | os.PathLike) -> dict:
     """``run_dir/actor_meta.json`` (JSON only), checked for the format this fitrl writes."""
     run_dir = Path(run_dir)
@@ -115,7 +103,7 @@ def read_meta(run_dir: str | os.PathLike) -> dict:
     if not f.exists():
         raise FileNotFoundError(f"{f} not found: {run_dir} holds no trained actor (train one with `fitrl train` "
                                 "and let it finish, or give the run folder that holds actor_meta.json)")
-    meta = _read_json_object(f, "it is written by `fitrl train` / `fitrl distill`; restore it from that run")
+    meta = read_json_object(f, "it is written by `fitrl train` / `fitrl distill`; restore it from that run")
     if meta.get("format") != _FORMAT:
         raise ValueError(f"{f}: actor format {meta.get('format')!r}, this fitrl reads {_FORMAT}")
     return meta

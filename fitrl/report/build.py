@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fitrl.common.io import first_bad_jsonl_line, write_text_atomic
+from fitrl.common.io import first_bad_jsonl_line, read_json_object, write_text_atomic
 from fitrl.report import paper_numbers as P
 from fitrl.report.figures import fig7, fig8, fig9, fig10, fig_sweep
 from fitrl.report.tables import budgets, force_table, load_results, summary_table, table3, table6
@@ -42,12 +42,7 @@ def check_inputs(root: Path) -> None:
             raise ValueError(f"{f}: line {k} is not a JSON object (damaged?): {fix(f)}")
     for f in (root / "mtrl" / "student" / "distill.json", root / "stages.json"):
         if f.exists():
-            try:
-                ok = isinstance(json.loads(text(f)), dict)
-            except json.JSONDecodeError:
-                ok = False
-            if not ok:
-                raise ValueError(f"{f} is not a JSON object (damaged?): {fix(f)}")
+            read_json_object(f, fix(f))
     f = root / "eval" / "traces.npz"
     if f.exists():
         try:

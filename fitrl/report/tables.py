@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from fitrl.common.io import read_json_object
 from fitrl.report import paper_numbers as P
 
 __all__ = ["COLOR", "LABEL", "METHOD_ORDER", "TASKS", "budgets", "force_table", "load_results", "summary_table", "table3",
@@ -58,14 +59,7 @@ def _read_json(f: Path) -> dict | None:
     """``f`` as a JSON object; None if it does not exist; a ValueError naming it if it is anything else."""
     if not f.exists():
         return None
-    try:
-        d = json.loads(f.read_bytes().decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise ValueError(f"{f} is not a JSON file ({type(e).__name__}); it is written by `fitrl train` / "
-                         "`fitrl distill`: restore it from that run (nothing in it was unpickled)") from None
-    if not isinstance(d, dict):
-        raise ValueError(f"{f} is not a JSON object; restore it from the run that wrote it")
-    return d
+    return read_json_object(f, "it is written by `fitrl train` / `fitrl distill`: restore it from that run")
 
 
 def budgets(root: Path) -> dict[str, str]:

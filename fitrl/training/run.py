@@ -25,7 +25,7 @@ from typing import Any, Callable
 from omegaconf import DictConfig, OmegaConf
 
 import fitrl
-from fitrl.common.io import first_bad_jsonl_line, write_json_atomic, write_text_atomic
+from fitrl.common.io import first_bad_jsonl_line, read_json_object, write_json_atomic, write_text_atomic
 from fitrl.training.checkpoint import check_compatible, load_checkpoint, restart_advice
 from fitrl.training.config import (
     ConfigError,
@@ -114,12 +114,7 @@ def check_run_files(run_dir: str | Path) -> None:
 
     meta = run_dir / "actor_meta.json"
     if meta.exists():
-        try:
-            ok = isinstance(json.loads(text(meta)), dict)
-        except json.JSONDecodeError:
-            ok = False
-        if not ok:
-            raise ConfigError(f"{meta} is not a JSON object (damaged?): {fix}")
+        read_json_object(meta, fix, error=ConfigError)
     logs = run_dir / "logs"
     for f in sorted(logs.rglob("*.csv")) if logs.is_dir() else ():
         for row in text(f).splitlines():
