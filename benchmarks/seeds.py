@@ -10,8 +10,17 @@ Writes ``benchmarks/results/seeds_<config>.json``: per seed the success rate per
 with ``--distill``, student), then per subtask the mean and the min over seeds, and how many seeds
 meet ``--target``; with the command, commit, date and cores.
 
+``--sweep-points P`` also evaluates the student on P fit amounts evenly spread over the trained range
+[−0.04, +0.04] mm (``--trials`` episodes each). ``--dr`` trains domain randomisation per seed with the
+settings ``fitrl run`` gives it (``configs/run/default.yaml``: ``baselines.dr``, MTRL's env-step
+budget) and evaluates it on the same cells, with PD − DR margins per seed and their spread.
+
+An evaluation whose JSON is already there with the same trials, evaluation seed, checkpoint and cells
+is reused, so adding seeds re-evaluates only the new ones.
+
     python benchmarks/seeds.py --config default --seeds 5 --jobs 2          # ~1 h per 2 seeds on 2 cores
     python benchmarks/seeds.py --config default --seeds 3 --distill --groups   # + the student on G1-G8
+    python benchmarks/seeds.py --config default --seeds 5 --distill --groups --sweep-points 9 --dr
     python benchmarks/seeds.py --config quick --seeds 2 --trials 10 --result -   # a plumbing check
 """
 
@@ -30,11 +39,38 @@ ROOT = Path(__file__).resolve().parents[1]
 EVAL_SEED = 777  # never a training seed here: training uses seed k and its derived streams
 
 
+SWEEP_RANGE_MM = (-0.04, 0.04)  # the trained fit range (FitRange): the issue's sweep points lie inside it
+
+
+def eval_params(trials: int, seed: int, which: str, groups: bool, sweep_points: int) -> dict:
+    """What an evaluation JSON must record to be reused for these settings."""
+    return {"trials": int(trials), "eval_seed": int(seed), "which": which, "groups": bool(groups),
+            "sweep_points": int(sweep_points)}
+
+
+def reusable(out: Path, params: dict, run_dir: Path) -> bool:
+    """True if ``out`` holds an evaluation of ``run_dir``'s current actor with ``params``."""
+    from fitrl.common.io import read_json_object
+
+    if not out.exists() or not (run_dir / "actor_meta.json").exists():
+        return False
+    try:
+        res = read_json_object(out, "it is evaluated again")
+    except ValueError:
+        return False  # damaged: evaluate again (the file is rewritten atomically)
+    if out.stat().st_mtime < (run_dir / "actor_meta.json").stat().st_mtime:
+        return False  # the actor changed after this evaluation
+    return all(res.get(k, False if k == "groups" else 0 if k == "sweep_points" else None) == v
+               for k, v in params.items())
+
+
 def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str, out: Path,
-                 groups: bool = False) -> dict:
-    """Evaluate one run folder's actor on its evaluation tasks (and, with ``groups``, on G1–G8 of
-    Table 6: ``groups_success``); write ``out`` (JSON) and return it."""
+                 groups: bool = False, sweep_points: int = 0) -> dict:
+    """Evaluate one run folder's actor on its evaluation tasks (with ``groups``, also on G1–G8 of
+    Table 6: ``groups_success``; with ``sweep_points``, on that many fit amounts over the trained range:
+    ``sweep_success``); write ``out`` (JSON) and return it."""
     from fitrl.common.io import write_json_atomic
+    from fitrl.envs.tasks import fit_sweep
     from fitrl.envs.variation import VariationConfig
     from fitrl.evaluation.evaluate import evaluate_method
     from fitrl.models.saved_actor import policy_tasks, read_meta
@@ -43,7 +79,7 @@ def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str,
     tasks = policy_tasks(meta, "train" if meta.get("task_encoding") else "eval")
     cells, _ = evaluate_method(method, tasks, trials, seed, VariationConfig.realistic(), run_dir=str(run_dir),
                                which=which)
-    res = {"run": str(run_dir), "method": method, "which": which, "trials": trials, "eval_seed": seed,
+    res = {"run": str(run_dir), "method": method, **eval_params(trials, seed, which, groups, sweep_points),
            "success": {c.task: c.success_rate for c in cells}, "rows": [c.row() for c in cells]}
     if groups:
         from fitrl.envs.tasks import batch_groups
@@ -53,8 +89,26 @@ def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str,
                                     which=which, groups=[g.name for g in gs])
         res["groups_success"] = {c.task: c.success_rate for c in gcells}
         res["rows"] += [c.row() for c in gcells]
+    if sweep_points:
+        lo, hi = SWEEP_RANGE_MM
+        scells, _ = evaluate_method(method, fit_sweep(lo * 1e-3, hi * 1e-3, sweep_points), trials, seed,
+                                    VariationConfig.realistic(), run_dir=str(run_dir), which=which)
+        res["sweep_success"] = {c.task: c.success_rate for c in scells}
+        res["rows"] += [c.row() for c in scells]
     write_json_atomic(out, res)
     return res
+
+
+def margins(pd: dict[int, dict[str, float]], dr: dict[int, dict[str, float]]) -> dict:
+    """PD − DR per seed (mean over the cells, and the smallest cell difference) and the spread over
+    seeds of the mean margin (mean, min, max)."""
+    per = {}
+    for k in sorted(pd):
+        diff = [pd[k][c] - dr[k][c] for c in sorted(pd[k])]
+        per[str(k)] = {"mean": sum(diff) / len(diff), "min": min(diff)}
+    means = [v["mean"] for v in per.values()]
+    return {"per_seed": per, "mean": sum(means) / len(means), "min": min(means), "max": max(means),
+            "seeds_pd_better": sorted(int(k) for k, v in per.items() if v["mean"] > 0)}
 
 
 def summarise(per_seed: dict[int, dict[str, float]], target: float) -> dict:
@@ -71,6 +125,25 @@ def _py(*args: str) -> tuple[str, ...]:
     return (sys.executable, *args)
 
 
+def dr_training(config: str, overrides: list[str], seed: int) -> list[str]:
+    """``fitrl train`` overrides of seed ``seed``'s DR run: exactly what ``fitrl run`` gives DR
+    (``baselines.dr`` of ``configs/run/default.yaml``, MTRL's env-step budget)."""
+    from fitrl.cli.run import load_run_config, training_runs
+
+    cfg = load_run_config("default", [f"seed={seed}", f"train.config={config}", f"train.overrides={list(overrides)!r}",
+                                      "baselines.dr.enabled=true"])
+    return training_runs(cfg)["dr"]
+
+
+def _train_job(name: str, run: Path, config: str, overrides: list[str], log: Path) -> Job | None:
+    """Train (or resume) ``run``; None if it finished in an earlier call."""
+    if (run / "summary.json").exists() and (run / "actor.pt").exists():
+        return None
+    if (run / "checkpoints" / "last.pt").exists():
+        return Job(name, _py("-m", "fitrl", "train", "--resume", str(run)), log=log)
+    return Job(name, _py("-m", "fitrl", "train", "--config", config, "--run-dir", str(run), *overrides), log=log)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", default="default", help="training config (configs/NAME.yaml or a path)")
@@ -81,17 +154,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--which", default="best", choices=["best", "final"])
     p.add_argument("--distill", action="store_true", help="also distil a buffer-only student and evaluate it")
     p.add_argument("--groups", action="store_true", help="with --distill: evaluate the student on G1-G8 too")
+    p.add_argument("--sweep-points", type=int, default=0,
+                   help="with --distill: evaluate the student on this many fits over [-0.04, +0.04] mm (0: none)")
+    p.add_argument("--dr", action="store_true",
+                   help="with --distill: also train domain randomisation per seed (fitrl run's DR settings) and "
+                        "evaluate it on the student's cells")
     p.add_argument("--target", type=float, default=0.95, help="success rate per subtask counted as met")
     p.add_argument("--jobs", type=int, default=2, help="seeds trained at once")
     p.add_argument("--runs-dir", default=str(ROOT / "runs" / "seeds"))
     p.add_argument("--result", default=None, help="output JSON (default benchmarks/results/seeds_<config>.json; -: print only)")
     p.add_argument("--eval-one", nargs=5, metavar=("RUN", "METHOD", "TRIALS", "SEED", "OUT"), help=argparse.SUPPRESS)
     p.add_argument("--eval-groups", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--eval-sweep", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("overrides", nargs="*", metavar="key=value", help="training config overrides for every seed")
     args = p.parse_args(argv)
     if args.eval_one:  # a job of this script: one evaluation in its own process
         run, method, trials, seed, out = args.eval_one
-        evaluate_one(Path(run), method, int(trials), int(seed), args.which, Path(out), groups=args.eval_groups)
+        evaluate_one(Path(run), method, int(trials), int(seed), args.which, Path(out), groups=args.eval_groups,
+                     sweep_points=args.eval_sweep)
         return 0
     try:
         if args.seed_list:
@@ -107,29 +187,39 @@ def main(argv: list[str] | None = None) -> int:
         check_number("--target", args.target, lo=0.0, hi=1.0)
         if args.groups and not args.distill:
             raise ValueError("--groups evaluates the student on G1-G8: give --distill too")
+        if args.sweep_points:
+            check_int("--sweep-points", args.sweep_points, lo=2)
+            if not args.distill:
+                raise ValueError("--sweep-points evaluates the student on the fit sweep: give --distill too")
+        if args.dr and not args.distill:
+            raise ValueError("--dr compares domain randomisation with the student: give --distill too")
         from fitrl.training.config import load_config, validate_config
 
         validate_config(load_config(args.config, list(args.overrides)))  # a typo fails before any work
+        dr_overrides = {k: dr_training(args.config, list(args.overrides), k) for k in seeds} if args.dr else {}
     except ValueError as e:
         print(f"seeds.py: error: {e}", file=sys.stderr)
         return 2
     name = Path(args.config).stem
     root = Path(args.runs_dir) / name
     jobs: list[Job] = []
+
+    def add_eval(name: str, run: Path, method: str, which: str, out: Path, deps: tuple[str, ...],
+                 groups: bool = False, sweep: int = 0) -> None:
+        params = eval_params(args.trials, args.eval_seed, which, groups, sweep)
+        if not deps and reusable(out, params, run):
+            return  # evaluated in an earlier call with the same settings
+        jobs.append(Job(name, _py(__file__, "--which", which, *(["--eval-groups"] if groups else []),
+                                  "--eval-sweep", str(sweep), "--eval-one", str(run), method, str(args.trials),
+                                  str(args.eval_seed), str(out)), deps=deps, log=root / f"{name}.log"))
+
     for k in seeds:
         run = root / f"seed{k}"
-        if (run / "summary.json").exists() and (run / "actor.pt").exists():
-            pass  # finished in an earlier call
-        elif (run / "checkpoints" / "last.pt").exists():
-            jobs.append(Job(f"train-{k}", _py("-m", "fitrl", "train", "--resume", str(run)), log=root / f"train-{k}.log"))
-        else:
-            jobs.append(Job(f"train-{k}", _py("-m", "fitrl", "train", "--config", args.config, "--run-dir", str(run),
-                                              *args.overrides, f"seed={k}"), log=root / f"train-{k}.log"))
-        deps = tuple(j.name for j in jobs if j.name == f"train-{k}")
-        jobs.append(Job(f"eval-{k}", _py(__file__, "--which", args.which, "--eval-one", str(run), "fvfc-mtrl",
-                                         str(args.trials), str(args.eval_seed), str(root / f"eval-{k}.json")),
-                        deps=deps, log=root / f"eval-{k}.log"))
-        if args.distill and (run / "student-buffer" / "actor_meta.json").exists():
+        train = _train_job(f"train-{k}", run, args.config, [*args.overrides, f"seed={k}"], root / f"train-{k}.log")
+        jobs += [train] if train else []
+        deps = (train.name,) if train else ()
+        add_eval(f"eval-{k}", run, "fvfc-mtrl", args.which, root / f"eval-{k}.json", deps)
+        if args.distill and (run / "student-buffer" / "actor_meta.json").exists() and not deps:
             deps_student: tuple[str, ...] = ()  # distilled in an earlier call
         elif args.distill:
             deps_student = (f"distill-{k}",)
@@ -137,11 +227,14 @@ def main(argv: list[str] | None = None) -> int:
                                                 "--dagger-rounds", "0", "--seed", str(k), "--json"),
                             deps=deps, log=root / f"distill-{k}.log"))
         if args.distill:
-            jobs.append(Job(f"eval-student-{k}", _py(__file__, "--which", "best", *(["--eval-groups"] if args.groups else []),
-                                                     "--eval-one",
-                                                     str(run / "student-buffer"), "fvfc-mtrl-pd", str(args.trials),
-                                                     str(args.eval_seed), str(root / f"eval-student-{k}.json")),
-                            deps=deps_student, log=root / f"eval-student-{k}.log"))
+            add_eval(f"eval-student-{k}", run / "student-buffer", "fvfc-mtrl-pd", "best",
+                     root / f"eval-student-{k}.json", deps_student, args.groups, args.sweep_points)
+        if args.dr:
+            dr_run = root / f"dr-seed{k}"
+            dr = _train_job(f"train-dr-{k}", dr_run, args.config, dr_overrides[k], root / f"train-dr-{k}.log")
+            jobs += [dr] if dr else []
+            add_eval(f"eval-dr-{k}", dr_run, "dr", args.which, root / f"eval-dr-{k}.json",
+                     (dr.name,) if dr else (), args.groups, args.sweep_points)
     root.mkdir(parents=True, exist_ok=True)
     run_jobs(jobs, max_parallel=args.jobs, echo=lambda m: print(m, file=sys.stderr))
     teacher = {k: json.loads((root / f"eval-{k}.json").read_text())["success"] for k in seeds}
@@ -162,6 +255,25 @@ def main(argv: list[str] | None = None) -> int:
             for k in seeds:
                 result["seeds"][str(k)]["student_groups"] = groups[k]
             result["student_groups"] = summarise(groups, args.target)
+        if args.sweep_points:
+            sweep = {k: json.loads((root / f"eval-student-{k}.json").read_text())["sweep_success"] for k in seeds}
+            for k in seeds:
+                result["seeds"][str(k)]["student_sweep"] = sweep[k]
+            result["student_sweep"] = summarise(sweep, args.target)
+    if args.dr:
+        dr = {k: json.loads((root / f"eval-dr-{k}.json").read_text()) for k in seeds}
+        result["dr_training"] = {str(k): dr_overrides[k] for k in seeds}  # fitrl train overrides per seed
+        for part, key in (("dr", "success"), ("dr_groups", "groups_success"), ("dr_sweep", "sweep_success")):
+            if all(key in dr[k] for k in seeds):
+                for k in seeds:
+                    result["seeds"][str(k)][part] = dr[k][key]
+                result[part] = summarise({k: dr[k][key] for k in seeds}, args.target)
+        pd_minus_dr = {}
+        if args.groups:
+            pd_minus_dr["groups"] = margins(groups, {k: dr[k]["groups_success"] for k in seeds})
+        if args.sweep_points:
+            pd_minus_dr["sweep"] = margins(sweep, {k: dr[k]["sweep_success"] for k in seeds})
+        result["pd_minus_dr"] = pd_minus_dr
     out = args.result or str(ROOT / "benchmarks" / "results" / f"seeds_{name}.json")
     write_and_print(out, result)
     return 0

@@ -32,3 +32,52 @@ def test_bad_input_is_refused_before_any_run_folder_is_made(tmp_path, capsys, ar
     assert seeds.main([*argv, "--runs-dir", str(tmp_path / "runs"), "--result", str(tmp_path / "r.json")]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "runs").exists() and not (tmp_path / "r.json").exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--distill", "--sweep-points", "1"], "--sweep-points=1: expected an integer >= 2"),
+    (["--sweep-points", "9"], "--sweep-points evaluates the student on the fit sweep: give --distill too"),
+    (["--dr"], "--dr compares domain randomisation with the student: give --distill too"),
+])
+def test_sweep_and_dr_options_are_checked_before_any_work(tmp_path, capsys, argv, message):
+    assert seeds.main([*argv, "--runs-dir", str(tmp_path / "runs"), "--result", str(tmp_path / "r.json")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists() and not (tmp_path / "r.json").exists()
+
+
+def test_margins_give_pd_minus_dr_per_seed_and_their_spread():
+    pd = {0: {"G1": 1.0, "G2": 0.8}, 1: {"G1": 0.9, "G2": 0.9}}
+    dr = {0: {"G1": 0.9, "G2": 0.9}, 1: {"G1": 1.0, "G2": 1.0}}
+    m = seeds.margins(pd, dr)
+    assert m["per_seed"]["0"] == {"mean": pytest.approx(0.0), "min": pytest.approx(-0.1)}
+    assert m["per_seed"]["1"]["mean"] == pytest.approx(-0.1)
+    assert m["min"] == pytest.approx(-0.1) and m["max"] == pytest.approx(0.0)
+    assert m["seeds_pd_better"] == []
+
+
+def test_dr_runs_get_exactly_the_training_fitrl_run_gives_dr():
+    from fitrl.cli.run import load_run_config, training_runs
+
+    assert seeds.dr_training("default", [], 3) == training_runs(load_run_config("default", ["seed=3"]))["dr"]
+    assert seeds.dr_training("default", ["utd=0.5"], 1)[0] == "utd=0.5"
+
+
+def test_an_evaluation_is_reused_only_with_the_same_settings_and_actor(tmp_path):
+    import json
+    import os
+
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / "actor_meta.json").write_text("{}")
+    out = tmp_path / "eval.json"
+    params = seeds.eval_params(100, 777, "best", True, 9)
+    assert not seeds.reusable(out, params, run)  # not there
+    out.write_text(json.dumps({**params, "success": {}}))
+    assert seeds.reusable(out, params, run)
+    assert not seeds.reusable(out, seeds.eval_params(50, 777, "best", True, 9), run)  # other trials
+    assert not seeds.reusable(out, seeds.eval_params(100, 777, "best", True, 0), run)  # other cells
+    old = out.stat().st_mtime - 10
+    os.utime(out, (old, old))
+    assert not seeds.reusable(out, params, run)  # the actor is newer than the evaluation
+    out.write_text("{not json")
+    assert not seeds.reusable(out, params, run)  # damaged
