@@ -206,3 +206,19 @@ def test_rendered_mode_transform_and_cli(capsys):
     assert args.func(args) == 0
     out = json.loads(capsys.readouterr().out)
     assert {"detection_rate", "median_px", "p95_px", "median_deg", "p95_deg"} <= set(out)
+
+
+def test_both_cameras_at_once_project_as_each_camera_alone():
+    """AnalyticVision.project_both (one pass for both images) = PinholeCamera.project per camera."""
+    import numpy as np
+
+    from fitrl.envs.config import SimConfig
+    from fitrl.envs.vision.projection import AnalyticVision
+
+    vis = AnalyticVision.from_config(SimConfig())
+    pts = np.random.default_rng(3).uniform(-2e-3, 2e-3, (5, 7, 3))
+    u, v = vis.project_both(pts)
+    for c, cam in enumerate(vis.cameras):
+        uc, vc, _ = cam.project(pts)
+        np.testing.assert_allclose(u[c], uc, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(v[c], vc, rtol=0, atol=1e-9)

@@ -53,6 +53,35 @@ class AnalyticVision:
         self.peg_height = float(peg_height)
         self.margin_px = float(margin_px)
         self.min_edge_px = float(min_edge_px)
+        v2 = polygon.vertices
+        self._local = np.concatenate([np.column_stack([v2, np.zeros(len(v2))]),
+                                      np.column_stack([v2, np.full(len(v2), self.peg_height)])])  # [2k, 3]
+        # both cameras stacked, so one pass projects every point into both images
+        cams = self.cameras
+        self._pos = np.stack([c.pos for c in cams])[:, None, None, :]  # [2, 1, 1, 3]
+        self._axes = np.stack([c.axes for c in cams])  # [2, 3, 3]
+        self._f = np.array([c.f_px for c in cams])[:, None, None]
+        self._cx = np.array([c.cx for c in cams])[:, None, None]
+        self._cy = np.array([c.cy for c in cams])[:, None, None]
+        self._width = np.array([c.width for c in cams], dtype=np.float64)[:, None]
+        self._height = np.array([c.height for c in cams], dtype=np.float64)[:, None]
+        self._sign = np.array([c.angle_sign for c in cams])[:, None]
+        # V_P columns: cam c's pixel feature (e_x, e_y) and angle feature (e_β, e_α)
+        self._px_cols = [c.feature_index[0] for c in cams]
+        self._ang_cols = [c.feature_index[1] for c in cams]
+        # the hole-mouth centre and a point 1 mm up its axis, per camera: fixed in the world
+        hole = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 1e-3]])
+        proj = [c.project(hole) for c in cams]
+        self._u_h = np.array([u[0] for u, _, _ in proj])[:, None]
+        self._v_h = np.array([v[0] for _, v, _ in proj])[:, None]
+        self._lean_hole = np.array([np.arctan2(u[1] - u[0], v[0] - v[1]) for u, v, _ in proj])[:, None]
+
+    def project_both(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World points ``[N, K, 3]`` → (u, v), each ``[2, N, K]`` (cam1, cam2), as
+        :meth:`PinholeCamera.project` gives them camera by camera."""
+        p = np.matmul(points[None] - self._pos, self._axes[:, None])  # [2, N, K, 3] in camera axes
+        depth = -p[..., 2]
+        return self._cx + self._f * p[..., 0] / depth, self._cy - self._f * p[..., 1] / depth
 
     @classmethod
     def from_config(cls, cfg: SimConfig, model: mujoco.MjModel | None = None, **kw) -> "AnalyticVision":
@@ -74,37 +103,25 @@ class AnalyticVision:
         above = bottom[:, 2] > 0.0
         t = np.where(above, 0.0, -bottom[:, 2] / np.maximum(axis[:, 2], 1e-9))
         point = bottom + t[:, None] * axis  # bottom centre, or the axis at the hole-mouth plane
-        up = point + 1e-3 * axis
-        top = bottom + self.peg_height * axis
-        v2 = self.polygon.vertices
-        local = np.concatenate([np.column_stack([v2, np.zeros(len(v2))]),
-                                np.column_stack([v2, np.full(len(v2), self.peg_height)])])
-        corners = bottom[:, None, :] + np.einsum("nij,kj->nki", r, local)  # [N, 2k, 3]
-        hole = np.zeros(3)
-        feats = np.zeros((n, 4))
-        valid = np.zeros((n, 2), dtype=bool)
-        edge = np.zeros((n, 2))
-        peg_pt = np.zeros((n, 2, 2))
-        hole_pt = np.zeros((n, 2, 2))
+        # every point either camera needs, projected in one pass per camera: [N, 3 + 2k, 3] =
+        # peg centre, 1 mm up its axis, the top centre, the cross-section corners at bottom and top
+        pts = np.concatenate([point[:, None], (point + 1e-3 * axis)[:, None],
+                              (bottom + self.peg_height * axis)[:, None],
+                              bottom[:, None, :] + np.einsum("nij,kj->nki", r, self._local)], axis=1)
+        u, v = self.project_both(pts)  # [2, N, K]
+        u_p, v_p = u[:, :, 0], v[:, :, 0]
+        lean_peg = np.arctan2(u[:, :, 1] - u_p, v_p - v[:, :, 1])  # + = the axis leans to the image right going up
+        edge = v_p - np.maximum(v[:, :, 2], 0.0)  # [2, N] visible side-edge length
+        u_c = u[:, :, 3:]
         m = self.margin_px
-        for c, cam in enumerate(self.cameras):
-            ip, ia = cam.feature_index
-            u_p, v_p, _ = cam.project(point)
-            u_q, v_q, _ = cam.project(up)
-            u_h, v_h, _ = cam.project(hole)
-            u_h1, v_h1, _ = cam.project(hole + np.array([0.0, 0.0, 1e-3]))
-            lean_peg = np.arctan2(u_q - u_p, v_p - v_q)  # + = the axis leans to the image right going up
-            lean_hole = np.arctan2(u_h1 - u_h, v_h - v_h1)
-            feats[:, ip] = u_h - u_p
-            feats[:, ia] = cam.angle_sign * np.degrees(lean_hole - lean_peg)
-            u_c, _, _ = cam.project(corners)
-            _, v_top, _ = cam.project(top)
-            edge[:, c] = v_p - np.maximum(v_top, 0.0)
-            valid[:, c] = (finite & (u_c.min(axis=1) >= m) & (u_c.max(axis=1) <= cam.width - m)
-                           & (v_p >= m) & (v_p <= cam.height - m) & (edge[:, c] >= self.min_edge_px))
-            peg_pt[:, c] = np.stack([u_p, v_p], axis=1)
-            hole_pt[:, c] = np.array([u_h, v_h])
-        feats[~np.repeat(valid, 2, axis=1)[:, [0, 2, 3, 1]]] = 0.0
+        valid = (finite & (u_c.min(axis=2) >= m) & (u_c.max(axis=2) <= self._width - m)
+                 & (v_p >= m) & (v_p <= self._height - m) & (edge >= self.min_edge_px))  # [2, N]
+        feats = np.empty((n, 4))  # 0 where the camera is not valid
+        feats[:, self._px_cols] = np.where(valid, self._u_h - u_p, 0.0).T
+        feats[:, self._ang_cols] = np.where(valid, self._sign * np.degrees(self._lean_hole - lean_peg), 0.0).T
+        peg_pt = np.stack([u_p, v_p], axis=-1).transpose(1, 0, 2)  # [N, 2 cams, (u, v)]
+        hole_pt = np.broadcast_to(np.concatenate([self._u_h, self._v_h], axis=1), (n, 2, 2)).copy()
+        valid, edge = valid.T.copy(), edge.T.copy()
         return VisionResult(feats, valid, np.stack([above, above], axis=1) & finite[:, None], edge, peg_pt, hole_pt)
 
 
