@@ -87,6 +87,7 @@ eval:                  # (run control) deterministic evaluation on the training 
   online_too: false    # with actor_average on, also evaluate the online actor (eval_online/*, eval_online.jsonl)
   trials: 20           # per task
   seed: 1000           # selection seed set (report on another one with `fitrl evaluate`)
+  select: mean         # best actor by: mean (mean success over the tasks, then mean reward) | worst_task (the weakest task's success, then mean success, then mean reward)
   max_envs: 100
 
 checkpoint:            # (run control)

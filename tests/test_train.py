@@ -259,6 +259,7 @@ def test_actor_average_is_evaluated_kept_and_resumed(tmp_path):
     ("actor_average.tau=1.5", "actor_average.tau=1.5"),
     ("network.critic_layer_norm=maybe", "network.critic_layer_norm='maybe'"),
     ("eval.online_too=3", "eval.online_too=3"),
+    ("eval.select=best", "eval.select='best': expected one of mean, worst_task"),
 ])
 def test_bad_config_is_a_clear_error(tmp_path, override, match):
     run = tmp_path / "bad"
@@ -374,3 +375,26 @@ def test_gain_profile_benchmark_reads_a_run(tiny_run, monkeypatch):
     assert got.keys() == want.keys()
     for key, (n, ksum) in want.items():
         assert got[key][0] == n and got[key][1] == pytest.approx(ksum, rel=1e-4), key
+
+
+def test_worst_task_selection_ranks_the_weakest_task_first():
+    """eval.select: worst_task picks an even evaluation over a higher mean with one weak task."""
+    from fitrl.training.trainer import selection_key
+
+    uneven = {"tasks": {"T1": {"success": 0.85}, "T2": {"success": 1.0}}, "mean_success": 0.925, "mean_reward": 9.0}
+    even = {"tasks": {"T1": {"success": 0.9}, "T2": {"success": 0.9}}, "mean_success": 0.9, "mean_reward": 8.0}
+    assert selection_key(uneven, "mean") > selection_key(even, "mean")
+    assert selection_key(even, "worst_task") > selection_key(uneven, "worst_task")
+    with pytest.raises(ValueError, match="eval.select='best'"):
+        selection_key(even, "best")
+
+
+def test_worst_task_selection_keeps_its_key_in_the_run(tmp_path):
+    run = tmp_path / "sel"
+    s = run_train(["eval.select=worst_task"], config="tiny", run_dir=str(run), **QUIET)
+    evals = [json.loads(x) for x in (run / "logs" / "eval.jsonl").read_text().splitlines()]
+    from fitrl.training.trainer import selection_key
+
+    best = max(evals, key=lambda r: selection_key(r, "worst_task"))  # the first of equals is kept
+    assert load_checkpoint(run, "best")["step"] == best["step"]
+    assert s["best"]["step"] == best["step"]

@@ -52,6 +52,8 @@ PARALLEL_TASKS = ("round_robin", "selector")
 DR_DISTRIBUTIONS = ("uniform", "batch")
 VISION_KINDS = ("analytic", "rendered", "ground_truth")
 #: Keys that may differ between a checkpoint and a resumed run (not part of the config hash).
+#: how the best actor is picked from the training evaluations (fitrl.training.trainer.selection_key)
+SELECT_MODES = ("mean", "worst_task")
 RUN_CONTROL_KEYS = ("name", "runs_dir", "total_steps", "threads", "eval", "checkpoint", "logger")
 _OPEN_MAPPINGS = (("env", "variation_overrides"),)
 
@@ -288,6 +290,8 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     _int("eval.trials", e.trials, 0)
     _int("eval.seed", e.seed, 0)
     _int("eval.max_envs", e.max_envs, 1)
+    if e.select not in SELECT_MODES:
+        raise ConfigError(f"eval.select={e.select!r}: expected one of {', '.join(SELECT_MODES)}")
     for k in ("at_start", "online_too"):
         if not isinstance(e[k], bool):
             raise ConfigError(f"eval.{k}={e[k]!r}: expected true or false")

@@ -33,7 +33,25 @@ from fitrl.training.metrics import TrainMetrics, eval_scalars
 from fitrl.training.state import RunState
 from fitrl.training.update import SACUpdater
 
-__all__ = ["TaskChooser", "Trainer", "warming_up"]
+__all__ = ["TaskChooser", "Trainer", "selection_key", "warming_up"]
+
+
+def selection_key(res: dict[str, Any], mode: str = "mean") -> tuple[float, ...]:
+    """The key a training evaluation ``res`` is ranked by for the best actor (higher is better).
+
+    ``mean``: (mean success, mean reward). ``worst_task``: (the weakest task's success, mean success,
+    mean reward): the target is every subtask, and one weak task is not averaged away.
+
+    >>> r = {"tasks": {"T1": {"success": 0.8}, "T2": {"success": 1.0}}, "mean_success": 0.9, "mean_reward": 5.0}
+    >>> selection_key(r, "worst_task")
+    (0.8, 0.9, 5.0)
+    """
+    if mode == "mean":
+        return (float(res["mean_success"]), float(res["mean_reward"]))
+    if mode == "worst_task":
+        worst = min(float(t["success"]) for t in res["tasks"].values())
+        return (worst, float(res["mean_success"]), float(res["mean_reward"]))
+    raise ValueError(f"eval.select={mode!r}: expected mean or worst_task")
 
 
 def warming_up(step: int, warmup_steps: int, buffers: Sequence) -> bool:
@@ -146,8 +164,11 @@ class Trainer:
         if self.online_evaluator is not None:
             self._log_eval(self.online_evaluator(), "eval_online", self.paths["eval_online_log"])
         best = self.run.best
-        if best["score"] is None or (res["mean_success"], res["mean_reward"]) > (best["score"], best["reward"]):
-            self._keep_best(res)
+        key = selection_key(res, self.cfg.eval.get("select", "mean"))
+        # a run from before eval.select kept (mean success, mean reward) as its best's key
+        best_key = best.get("key") or (best["score"], best["reward"])
+        if best["score"] is None or key > tuple(best_key):
+            self._keep_best(res, key)
         self.metrics.postfix["eval"] = f"{res['mean_success']:.2f}"
         self.last_eval = res
         return res
@@ -215,9 +236,9 @@ class Trainer:
         with open(path, "a") as f:
             f.write(json.dumps({"step": self.run.step, "updates": self.updater.updates, **res}) + "\n")
 
-    def _keep_best(self, res: dict[str, Any]) -> None:
+    def _keep_best(self, res: dict[str, Any], key: tuple[float, ...]) -> None:
         step = self.run.step
-        self.run.best.update(score=res["mean_success"], reward=res["mean_reward"], step=step)
+        self.run.best.update(score=res["mean_success"], reward=res["mean_reward"], step=step, key=list(key))
         save_actor(self.run_dir, self.eval_actor, self.meta, "best", step=step, mean_success=res["mean_success"],
                    mean_reward=res["mean_reward"])
         save_best(self.run_dir, self.cfg, step, res, self.loss, self.average)
