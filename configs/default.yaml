@@ -50,7 +50,7 @@ loss:
   loss_function: smooth_l1  # critic distance: smooth_l1 (TorchRL SACLoss default; Huber, linear beyond 1) | l2 (Eq. 19, squared error) | l1. Not measured against l2 on this task: a deliberate departure from Eq. 19
   pcgrad: true         # Eq. 20 over per-task actor and critic gradients (mtsac only)
   pcgrad_reduction: mean  # mean | sum (PCGrad paper Alg. 1)
-  pcgrad_scope: joint  # joint (both critics' gradients together) | per_critic (Eq. 20 per critic, as the paper)
+  pcgrad_scope: joint  # joint (both critics' gradients together) | per_critic (Eq. 20 per critic, as the paper; lower T1 on 2 seeds, docs/learning.md)
   critic_warmup_updates: 0  # first updates train critics and alpha only
 
 actor_average:         # Polyak average of the actor's weights (fitrl.training.averaging)
