@@ -60,8 +60,8 @@ def reusable(out: Path, params: dict, run_dir: Path) -> bool:
         return False  # damaged: evaluate again (the file is rewritten atomically)
     if out.stat().st_mtime < (run_dir / "actor_meta.json").stat().st_mtime:
         return False  # the actor changed after this evaluation
-    return all(res.get(k, False if k == "groups" else 0 if k == "sweep_points" else None) == v
-               for k, v in params.items())
+    before_cells = {"groups": False, "sweep_points": 0}  # what a JSON written before these keys evaluated
+    return all(res.get(k, before_cells.get(k)) == v for k, v in params.items())
 
 
 def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str, out: Path,
@@ -245,35 +245,30 @@ def main(argv: list[str] | None = None) -> int:
         summary = json.loads((root / f"seed{k}" / "summary.json").read_text())
         result["seeds"][str(k)]["steps"] = summary.get("steps")
         result["seeds"][str(k)]["train_seconds"] = summary.get("wall_s")
-    if args.distill:
-        student = {k: json.loads((root / f"eval-student-{k}.json").read_text())["success"] for k in seeds}
+    def add_part(part: str, per_seed: dict[int, dict[str, float]]) -> None:
+        """Each seed's cells under ``seeds.<k>.<part>`` and their summary under ``<part>``."""
         for k in seeds:
-            result["seeds"][str(k)]["student"] = student[k]
-        result["student"] = summarise(student, args.target)
+            result["seeds"][str(k)][part] = per_seed[k]
+        result[part] = summarise(per_seed, args.target)
+
+    read = lambda f: json.loads((root / f).read_text())  # noqa: E731
+    if args.distill:
+        st = {k: read(f"eval-student-{k}.json") for k in seeds}
+        add_part("student", {k: st[k]["success"] for k in seeds})
         if args.groups:
-            groups = {k: json.loads((root / f"eval-student-{k}.json").read_text())["groups_success"] for k in seeds}
-            for k in seeds:
-                result["seeds"][str(k)]["student_groups"] = groups[k]
-            result["student_groups"] = summarise(groups, args.target)
+            add_part("student_groups", {k: st[k]["groups_success"] for k in seeds})
         if args.sweep_points:
-            sweep = {k: json.loads((root / f"eval-student-{k}.json").read_text())["sweep_success"] for k in seeds}
-            for k in seeds:
-                result["seeds"][str(k)]["student_sweep"] = sweep[k]
-            result["student_sweep"] = summarise(sweep, args.target)
+            add_part("student_sweep", {k: st[k]["sweep_success"] for k in seeds})
     if args.dr:
-        dr = {k: json.loads((root / f"eval-dr-{k}.json").read_text()) for k in seeds}
+        dr = {k: read(f"eval-dr-{k}.json") for k in seeds}
         result["dr_training"] = {str(k): dr_overrides[k] for k in seeds}  # fitrl train overrides per seed
         for part, key in (("dr", "success"), ("dr_groups", "groups_success"), ("dr_sweep", "sweep_success")):
             if all(key in dr[k] for k in seeds):
-                for k in seeds:
-                    result["seeds"][str(k)][part] = dr[k][key]
-                result[part] = summarise({k: dr[k][key] for k in seeds}, args.target)
-        pd_minus_dr = {}
-        if args.groups:
-            pd_minus_dr["groups"] = margins(groups, {k: dr[k]["groups_success"] for k in seeds})
-        if args.sweep_points:
-            pd_minus_dr["sweep"] = margins(sweep, {k: dr[k]["sweep_success"] for k in seeds})
-        result["pd_minus_dr"] = pd_minus_dr
+                add_part(part, {k: dr[k][key] for k in seeds})
+        result["pd_minus_dr"] = {
+            name: margins({k: st[k][key] for k in seeds}, {k: dr[k][key] for k in seeds})
+            for name, key, on in (("groups", "groups_success", args.groups),
+                                  ("sweep", "sweep_success", args.sweep_points)) if on}
     out = args.result or str(ROOT / "benchmarks" / "results" / f"seeds_{name}.json")
     write_and_print(out, result)
     return 0

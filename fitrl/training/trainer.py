@@ -164,7 +164,7 @@ class Trainer:
         if self.online_evaluator is not None:
             self._log_eval(self.online_evaluator(), "eval_online", self.paths["eval_online_log"])
         best = self.run.best
-        key = selection_key(res, self.cfg.eval.get("select", "mean"))
+        key = selection_key(res, self.cfg.eval.select)
         # a run from before eval.select kept (mean success, mean reward) as its best's key
         best_key = best.get("key") or (best["score"], best["reward"])
         if best["score"] is None or key > tuple(best_key):
