@@ -135,6 +135,21 @@ def dr_training(config: str, overrides: list[str], seed: int) -> list[str]:
     return training_runs(cfg)["dr"]
 
 
+def training_record(run: Path) -> dict:
+    """What a finished training run says about itself: env steps, wall seconds, the step and training
+    score of its best actor (``actor_meta.json``), and every training evaluation's success per task
+    (``logs/eval.jsonl``: the swings between checkpoints)."""
+    from fitrl.models.saved_actor import read_meta
+
+    summary = json.loads((run / "summary.json").read_text())
+    best = read_meta(run)["weights"]["best"]
+    evals = [json.loads(line) for line in (run / "logs" / "eval.jsonl").read_text().splitlines() if line.strip()]
+    return {"steps": summary.get("steps"), "train_seconds": summary.get("wall_s"),
+            "best_step": best.get("step"), "best_mean_success": best.get("mean_success"),
+            "train_evals": [{"step": e["step"], "updates": e["updates"],
+                             "success": {t: v["success"] for t, v in e["tasks"].items()}} for e in evals]}
+
+
 def _train_job(name: str, run: Path, config: str, overrides: list[str], log: Path) -> Job | None:
     """Train (or resume) ``run``; None if it finished in an earlier call."""
     if (run / "summary.json").exists() and (run / "actor.pt").exists():
@@ -242,9 +257,7 @@ def main(argv: list[str] | None = None) -> int:
               "eval_seed": args.eval_seed, "which": args.which, "target": args.target,
               "seeds": {str(k): {"teacher": teacher[k]} for k in seeds}, "teacher": summarise(teacher, args.target)}
     for k in seeds:
-        summary = json.loads((root / f"seed{k}" / "summary.json").read_text())
-        result["seeds"][str(k)]["steps"] = summary.get("steps")
-        result["seeds"][str(k)]["train_seconds"] = summary.get("wall_s")
+        result["seeds"][str(k)].update(training_record(root / f"seed{k}"))
     def add_part(part: str, per_seed: dict[int, dict[str, float]]) -> None:
         """Each seed's cells under ``seeds.<k>.<part>`` and their summary under ``<part>``."""
         for k in seeds:
@@ -254,6 +267,9 @@ def main(argv: list[str] | None = None) -> int:
     read = lambda f: json.loads((root / f).read_text())  # noqa: E731
     if args.distill:
         st = {k: read(f"eval-student-{k}.json") for k in seeds}
+        for k in seeds:  # why the student's episodes failed, per cell (force_limit, timeout, ...)
+            result["seeds"][str(k)]["student_failures"] = {r["task"]: r["failures"] for r in st[k]["rows"]
+                                                           if "failures" in r}
         add_part("student", {k: st[k]["success"] for k in seeds})
         if args.groups:
             add_part("student_groups", {k: st[k]["groups_success"] for k in seeds})

@@ -81,3 +81,19 @@ def test_an_evaluation_is_reused_only_with_the_same_settings_and_actor(tmp_path)
     assert not seeds.reusable(out, params, run)  # the actor is newer than the evaluation
     out.write_text("{not json")
     assert not seeds.reusable(out, params, run)  # damaged
+
+
+def test_training_record_reads_the_best_step_and_every_training_evaluation(tmp_path):
+    import json
+
+    from fitrl.training.run import run_train
+
+    run = tmp_path / "tiny"
+    run_train([], config="tiny", run_dir=str(run), echo=lambda *a, **k: None)
+    rec = seeds.training_record(run)
+    evals = [json.loads(x) for x in (run / "logs" / "eval.jsonl").read_text().splitlines()]
+    assert [e["step"] for e in rec["train_evals"]] == [e["step"] for e in evals] and evals
+    assert rec["train_evals"][0]["success"] == {t: v["success"] for t, v in evals[0]["tasks"].items()}
+    meta = json.loads((run / "actor_meta.json").read_text())
+    assert rec["best_step"] == meta["weights"]["best"]["step"] in [e["step"] for e in evals]
+    assert rec["steps"] == json.loads((run / "summary.json").read_text())["steps"]

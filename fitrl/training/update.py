@@ -68,8 +68,8 @@ class SACUpdater:
         critic_warmup_updates: the first updates leave the actor alone (critics and α only).
         seed: seeds PCGrad's random task order.
         fused_adam: PyTorch's fused Adam kernel (one kernel over all parameters; the same update rule as
-            the per-parameter loop, measured about 5x faster for these small nets on CPU). None: fused
-            where PyTorch supports the parameters' device (CPU, CUDA).
+            the per-parameter loop, not equal to the last bit). None: fused where PyTorch supports the
+            parameters' device (CPU, CUDA).
     """
 
     def __init__(self, loss: MTSACLoss, *, lr_actor: float = 3e-4, lr_critic: float = 3e-4,
