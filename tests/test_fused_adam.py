@@ -46,3 +46,17 @@ def test_a_resumed_updater_keeps_its_kernel(fixed_noise):  # noqa: F811
     assert all(g["fused"] for g in fused.opt_actor.param_groups + fused.opt_critic.param_groups)
     fused.update(td.clone())
     assert fused.updates == 2
+
+
+@pytest.mark.parametrize("kernel, fused", [("auto", True), ("fused", True), ("per_parameter", False)])
+def test_the_config_picks_the_adam_kernel(kernel, fused):
+    """loss.adam_kernel reaches the updater (per_parameter retraces runs trained before fused Adam)."""
+    from fitrl.training.config import load_config
+    from fitrl.training.factory import make_loss, make_networks, make_updater
+
+    cfg = load_config("tiny", [f"loss.adam_kernel={kernel}"])
+    actor, qs = make_networks(cfg, (5, 24), 10)
+    up = make_updater(cfg, make_loss(cfg, actor, qs, num_tasks=4), seed=0)
+    assert up.fused_adam is fused
+    assert all(g.get("fused") is (True if fused else None) for opt in (up.opt_actor, up.opt_critic, up.opt_alpha)
+               for g in opt.param_groups)

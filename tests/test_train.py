@@ -260,6 +260,7 @@ def test_actor_average_is_evaluated_kept_and_resumed(tmp_path):
     ("network.critic_layer_norm=maybe", "network.critic_layer_norm='maybe'"),
     ("eval.online_too=3", "eval.online_too=3"),
     ("eval.select=best", "eval.select='best': expected one of mean, worst_task"),
+    ("loss.adam_kernel=fast", "loss.adam_kernel='fast': expected one of auto, fused, per_parameter"),
 ])
 def test_bad_config_is_a_clear_error(tmp_path, override, match):
     run = tmp_path / "bad"

@@ -31,6 +31,7 @@ from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
 from fitrl.common.paths import config_dir as _config_dir
 from fitrl.common.validate import check_choice, check_int, check_number
 __all__ = [
+    "ADAM_KERNELS",
     "ALGOS",
     "COLLECTION_MODES",
     "ConfigError",
@@ -54,6 +55,8 @@ VISION_KINDS = ("analytic", "rendered", "ground_truth")
 #: Keys that may differ between a checkpoint and a resumed run (not part of the config hash).
 #: how the best actor is picked from the training evaluations (fitrl.training.trainer.selection_key)
 SELECT_MODES = ("mean", "worst_task")
+#: loss.adam_kernel -> SACUpdater(fused_adam=...): None picks fused where the device supports it.
+ADAM_KERNELS = {"auto": None, "fused": True, "per_parameter": False}
 RUN_CONTROL_KEYS = ("name", "runs_dir", "total_steps", "threads", "eval", "checkpoint", "logger")
 _OPEN_MAPPINGS = (("env", "variation_overrides"),)
 
@@ -252,6 +255,7 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     _choice("loss.pcgrad_reduction", lo.pcgrad_reduction, ("mean", "sum"))
     _choice("loss.pcgrad_scope", lo.pcgrad_scope, ("joint", "per_critic"))
     _int("loss.critic_warmup_updates", lo.critic_warmup_updates, 0)
+    _choice("loss.adam_kernel", lo.adam_kernel, tuple(ADAM_KERNELS))
     tau = cfg.actor_average.tau
     if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not 0.0 <= tau <= 1.0:
         raise ConfigError(f"actor_average.tau={tau!r}: expected a number in [0, 1] (0 = off)")

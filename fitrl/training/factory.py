@@ -35,7 +35,7 @@ from fitrl.envs.config import SimConfig
 from fitrl.envs.tasks import FitRange, Task, decompose_fit_range, sample_batch_fits
 from fitrl.losses import MTSACLoss
 from fitrl.models.networks import make_actor, make_qvalue, network_kwargs
-from fitrl.training.config import batch_per_task, episode_config, episode_mm, to_container, variation_config
+from fitrl.training.config import ADAM_KERNELS, batch_per_task, episode_config, episode_mm, to_container, variation_config
 from fitrl.training.update import SACUpdater
 from fitrl.transforms.controller import DEFAULT_K_HAT, FVFCController
 from fitrl.transforms.methods import method_spec
@@ -157,7 +157,7 @@ def make_updater(cfg: DictConfig, loss: MTSACLoss, seed: int) -> SACUpdater:
                       lr_alpha=float(lo.lr_alpha), tau=float(lo.tau), pcgrad=bool(lo.pcgrad),
                       pcgrad_reduction=lo.pcgrad_reduction, pcgrad_scope=str(lo.pcgrad_scope),
                       critic_warmup_updates=int(lo.critic_warmup_updates),
-                      seed=seed)
+                      fused_adam=ADAM_KERNELS[str(lo.adam_kernel)], seed=seed)
 
 
 def make_buffers(cfg: DictConfig, num_tasks: int, scratch_dir: str | os.PathLike | None, seed: int):
