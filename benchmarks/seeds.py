@@ -15,6 +15,10 @@ meet ``--target``; with the command, commit, date and cores.
 settings ``fitrl run`` gives it (``configs/run/default.yaml``: ``baselines.dr``, MTRL's env-step
 budget) and evaluates it on the same cells, with PD − DR margins per seed and their spread.
 
+``--which final`` evaluates (and, with ``--distill``, distils from) the last actor instead of the best
+training evaluation's, into files of its own (``eval-final-K.json``, ``seedK/student-buffer-final``), so
+both choices sit side by side in one runs folder.
+
 An evaluation whose JSON is already there with the same trials, evaluation seed, checkpoint and cells
 is reused, so adding seeds re-evaluates only the new ones.
 
@@ -217,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     name = Path(args.config).stem
     root = Path(args.runs_dir) / name
+    tag = "" if args.which == "best" else f"-{args.which}"  # final: its own files beside best's
+    student_dir = f"student-buffer{tag}"
     jobs: list[Job] = []
 
     def add_eval(name: str, run: Path, method: str, which: str, out: Path, deps: tuple[str, ...],
@@ -233,26 +239,27 @@ def main(argv: list[str] | None = None) -> int:
         train = _train_job(f"train-{k}", run, args.config, [*args.overrides, f"seed={k}"], root / f"train-{k}.log")
         jobs += [train] if train else []
         deps = (train.name,) if train else ()
-        add_eval(f"eval-{k}", run, "fvfc-mtrl", args.which, root / f"eval-{k}.json", deps)
-        if args.distill and (run / "student-buffer" / "actor_meta.json").exists() and not deps:
+        add_eval(f"eval{tag}-{k}", run, "fvfc-mtrl", args.which, root / f"eval{tag}-{k}.json", deps)
+        if args.distill and (run / student_dir / "actor_meta.json").exists() and not deps:
             deps_student: tuple[str, ...] = ()  # distilled in an earlier call
         elif args.distill:
-            deps_student = (f"distill-{k}",)
-            jobs.append(Job(f"distill-{k}", _py("-m", "fitrl", "distill", str(run), "--out", str((run / "student-buffer").resolve()),
-                                                "--dagger-rounds", "0", "--seed", str(k), "--json"),
-                            deps=deps, log=root / f"distill-{k}.log"))
+            deps_student = (f"distill{tag}-{k}",)
+            jobs.append(Job(f"distill{tag}-{k}", _py("-m", "fitrl", "distill", str(run), "--out",
+                                                     str((run / student_dir).resolve()), "--teacher", args.which,
+                                                     "--dagger-rounds", "0", "--seed", str(k), "--json"),
+                            deps=deps, log=root / f"distill{tag}-{k}.log"))
         if args.distill:
-            add_eval(f"eval-student-{k}", run / "student-buffer", "fvfc-mtrl-pd", "best",
-                     root / f"eval-student-{k}.json", deps_student, args.groups, args.sweep_points)
+            add_eval(f"eval-student{tag}-{k}", run / student_dir, "fvfc-mtrl-pd", "best",
+                     root / f"eval-student{tag}-{k}.json", deps_student, args.groups, args.sweep_points)
         if args.dr:
             dr_run = root / f"dr-seed{k}"
             dr = _train_job(f"train-dr-{k}", dr_run, args.config, dr_overrides[k], root / f"train-dr-{k}.log")
             jobs += [dr] if dr else []
-            add_eval(f"eval-dr-{k}", dr_run, "dr", args.which, root / f"eval-dr-{k}.json",
+            add_eval(f"eval-dr{tag}-{k}", dr_run, "dr", args.which, root / f"eval-dr{tag}-{k}.json",
                      (dr.name,) if dr else (), args.groups, args.sweep_points)
     root.mkdir(parents=True, exist_ok=True)
     run_jobs(jobs, max_parallel=args.jobs, echo=lambda m: print(m, file=sys.stderr))
-    teacher = {k: json.loads((root / f"eval-{k}.json").read_text())["success"] for k in seeds}
+    teacher = {k: json.loads((root / f"eval{tag}-{k}.json").read_text())["success"] for k in seeds}
     result = {"config": args.config, "overrides": list(args.overrides), "trials_per_task": args.trials,
               "eval_seed": args.eval_seed, "which": args.which, "target": args.target,
               "seeds": {str(k): {"teacher": teacher[k]} for k in seeds}, "teacher": summarise(teacher, args.target)}
@@ -266,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
 
     read = lambda f: json.loads((root / f).read_text())  # noqa: E731
     if args.distill:
-        st = {k: read(f"eval-student-{k}.json") for k in seeds}
+        st = {k: read(f"eval-student{tag}-{k}.json") for k in seeds}
         for k in seeds:  # why the student's episodes failed, per cell (force_limit, timeout, ...)
             result["seeds"][str(k)]["student_failures"] = {r["task"]: r["failures"] for r in st[k]["rows"]
                                                            if "failures" in r}
@@ -276,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.sweep_points:
             add_part("student_sweep", {k: st[k]["sweep_success"] for k in seeds})
     if args.dr:
-        dr = {k: read(f"eval-dr-{k}.json") for k in seeds}
+        dr = {k: read(f"eval-dr{tag}-{k}.json") for k in seeds}
         result["dr_training"] = {str(k): dr_overrides[k] for k in seeds}  # fitrl train overrides per seed
         for part, key in (("dr", "success"), ("dr_groups", "groups_success"), ("dr_sweep", "sweep_success")):
             if all(key in dr[k] for k in seeds):

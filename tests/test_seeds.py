@@ -97,3 +97,25 @@ def test_training_record_reads_the_best_step_and_every_training_evaluation(tmp_p
     meta = json.loads((run / "actor_meta.json").read_text())
     assert rec["best_step"] == meta["weights"]["best"]["step"] in [e["step"] for e in evals]
     assert rec["steps"] == json.loads((run / "summary.json").read_text())["steps"]
+
+
+@pytest.mark.parametrize("which, tag", [("best", ""), ("final", "-final")])
+def test_the_final_actor_gets_files_of_its_own(tmp_path, monkeypatch, which, tag):
+    """--which final evaluates and distils the last actor into its own files, beside best's."""
+    planned = []
+
+    def plan_only(jobs, **kw):
+        planned.extend(jobs)
+        raise SystemExit(0)  # stop before the results are read
+
+    monkeypatch.setattr(seeds, "run_jobs", plan_only)
+    with pytest.raises(SystemExit):
+        seeds.main(["--config", "tiny", "--seed-list", "3", "--distill", "--which", which,
+                    "--runs-dir", str(tmp_path / "runs"), "--result", "-"])
+    by_name = {j.name: j for j in planned}
+    assert sorted(by_name) == sorted(["train-3", f"eval{tag}-3", f"distill{tag}-3", f"eval-student{tag}-3"])
+    distill = [str(c) for c in by_name[f"distill{tag}-3"].argv]
+    assert distill[distill.index("--teacher") + 1] == which
+    assert distill[distill.index("--out") + 1].endswith(f"seed3/student-buffer{tag}")
+    assert str(by_name[f"eval{tag}-3"].argv[-1]).endswith(f"eval{tag}-3.json")
+    assert by_name[f"eval-student{tag}-3"].deps == (f"distill{tag}-3",)
