@@ -211,7 +211,7 @@ def plot_compare(rewards: dict, success: dict, path: Path, fraction: float) -> N
 
 
 def run_one(config: str, overrides: list[str], run_dir: Path) -> dict:
-    cmd = [sys.executable, "-m", "fitrl.cli", "train", "--config", config, "--run-dir", str(run_dir),
+    cmd = [sys.executable, "-m", "fitrl", "train", "--config", config, "--run-dir", str(run_dir),
            "logger.progress=false", "eval.at_start=true", *overrides]
     t0 = time.perf_counter()
     out = subprocess.run(cmd, capture_output=True, text=True)

@@ -60,3 +60,16 @@ def test_ratio_is_null_when_a_seed_never_improves(tmp_path):
     assert out["ratio_mtsac_over_strl"] is None
     # STRL's final mean reward over its seeds is 5: MTSAC reaches it at step 10, STRL seed 0 too
     assert out["mtsac_steps_to_strl_final"] == [10] and out["strl_steps_to_mtsac_final"] == [20, None]
+
+
+def test_a_strl_learning_curve_trains_one_run_per_task(tmp_path, capsys):
+    """The script's own training runs (``fitrl train`` subprocesses) work end to end on the tiny config."""
+    lc.main(["--config", "tiny", "--seeds", "0", "--strl", "--out", str(tmp_path), "--result", "-",
+             "tasks=[T1,T4]"])
+    res = json.loads(capsys.readouterr().out)
+    assert [r["task"] for r in res["runs"]] == ["T1", "T4"]
+    assert sorted(res["tasks"]) == ["T1", "T4"]
+    assert res["total_env_steps"] == [2 * 240]  # tiny: 240 steps per task run
+    for r in res["runs"]:
+        steps = [json.loads(x)["step"] for x in (Path(r["run_dir"]) / "logs" / "eval.jsonl").read_text().splitlines()]
+        assert steps[0] == 0 and steps[-1] == 240  # eval.at_start: the untrained actor first
