@@ -89,6 +89,7 @@ eval:                  # (run control) deterministic evaluation on the training 
   trials: 20           # per task
   seed: 1000           # selection seed set (report on another one with `fitrl evaluate`)
   select: mean         # best actor by: mean (mean success over the tasks, then mean reward) | worst_task (the weakest task's success, then mean success, then mean reward)
+  select_untrained: false  # false: an actor evaluated before the first update (the warm-up's k-hat actor) is kept as best only until a trained one is evaluated (seed 3 kept its untrained actor: docs/learning.md)
   max_envs: 100
 
 checkpoint:            # (run control)

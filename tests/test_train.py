@@ -260,6 +260,7 @@ def test_actor_average_is_evaluated_kept_and_resumed(tmp_path):
     ("network.critic_layer_norm=maybe", "network.critic_layer_norm='maybe'"),
     ("eval.online_too=3", "eval.online_too=3"),
     ("eval.select=best", "eval.select='best': expected one of mean, worst_task"),
+    ("eval.select_untrained=sometimes", "eval.select_untrained='sometimes': expected true or false"),
     ("loss.adam_kernel=fast", "loss.adam_kernel='fast': expected one of auto, fused, per_parameter"),
 ])
 def test_bad_config_is_a_clear_error(tmp_path, override, match):
@@ -399,3 +400,32 @@ def test_worst_task_selection_keeps_its_key_in_the_run(tmp_path):
     best = max(evals, key=lambda r: selection_key(r, "worst_task"))  # the first of equals is kept
     assert load_checkpoint(run, "best")["step"] == best["step"]
     assert s["best"]["step"] == best["step"]
+
+
+def test_a_trained_actor_replaces_an_untrained_best():
+    """eval.select_untrained=false: the warm-up's untrained actor is best only until a trained one is evaluated."""
+    from fitrl.training.trainer import beats_best
+
+    empty = {"score": None, "reward": None, "step": None}
+    untrained = {"score": 0.96, "reward": 9.0, "key": [0.96, 9.0], "trained": False}
+    trained = {"score": 0.90, "reward": 8.0, "key": [0.90, 8.0], "trained": True}
+    assert beats_best((0.5, 1.0), False, empty)
+    assert beats_best((0.90, 8.0), True, untrained)  # lower score, but trained
+    assert not beats_best((0.90, 8.0), True, untrained, select_untrained=True)  # the rule before
+    assert not beats_best((0.99, 9.9), False, trained)  # an untrained actor never displaces a trained one
+    assert beats_best((0.97, 1.0), False, untrained)  # among untrained ones (eval.at_start), the key decides
+    assert not beats_best((0.90, 8.0), True, trained)  # a tie keeps the earlier
+    old_run = {"score": 0.9, "reward": 8.0}  # a best kept before these keys: trained, key (score, reward)
+    assert beats_best((0.95, 0.0), True, old_run) and not beats_best((0.99, 0.0), False, old_run)
+
+
+def test_the_untrained_start_is_not_kept_as_best(tmp_path):
+    """With eval.at_start the untrained actor is evaluated first; the best is a trained one."""
+    run = tmp_path / "start"
+    s = run_train(["eval.at_start=true"], config="tiny", run_dir=str(run), **QUIET)
+    evals = [json.loads(x) for x in (run / "logs" / "eval.jsonl").read_text().splitlines()]
+    assert evals[0]["step"] == 0 and evals[0]["updates"] == 0
+    assert s["best"]["step"] > 0 and s["best"]["trained"] is True
+    trained = [e for e in evals if e["updates"] > 0]
+    best = max(trained, key=lambda r: (r["mean_success"], r["mean_reward"]))  # the first of equals
+    assert s["best"]["step"] == best["step"] == load_checkpoint(run, "best")["step"]

@@ -294,6 +294,8 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     _int("eval.trials", e.trials, 0)
     _int("eval.seed", e.seed, 0)
     _int("eval.max_envs", e.max_envs, 1)
+    if not isinstance(e.select_untrained, bool):
+        raise ConfigError(f"eval.select_untrained={e.select_untrained!r}: expected true or false")
     if e.select not in SELECT_MODES:
         raise ConfigError(f"eval.select={e.select!r}: expected one of {', '.join(SELECT_MODES)}")
     for k in ("at_start", "online_too"):

@@ -33,7 +33,7 @@ from fitrl.training.metrics import TrainMetrics, eval_scalars
 from fitrl.training.state import RunState
 from fitrl.training.update import SACUpdater
 
-__all__ = ["TaskChooser", "Trainer", "selection_key", "warming_up"]
+__all__ = ["TaskChooser", "Trainer", "beats_best", "selection_key", "warming_up"]
 
 
 def selection_key(res: dict[str, Any], mode: str = "mean") -> tuple[float, ...]:
@@ -52,6 +52,26 @@ def selection_key(res: dict[str, Any], mode: str = "mean") -> tuple[float, ...]:
         worst = min(float(t["success"]) for t in res["tasks"].values())
         return (worst, float(res["mean_success"]), float(res["mean_reward"]))
     raise ValueError(f"eval.select={mode!r}: expected mean or worst_task")
+
+
+def beats_best(key: tuple[float, ...], trained: bool, best: dict[str, Any], select_untrained: bool = False) -> bool:
+    """True if an evaluation with selection ``key`` (of a ``trained`` actor: one update or more) replaces
+    the run's ``best`` (``run.best``: score None until the first evaluation).
+
+    With ``select_untrained`` False a trained actor beats an untrained one (the warm-up's k-hat actor,
+    evaluated before the first update) whatever the scores; among equals the higher key wins, the
+    earlier on a tie. A best kept before these keys counts as trained, its key as (score, reward).
+
+    >>> untrained = {"score": 0.96, "reward": 9.0, "key": [0.96, 9.0], "trained": False}
+    >>> beats_best((0.90, 8.0), True, untrained), beats_best((0.90, 8.0), True, untrained, select_untrained=True)
+    (True, False)
+    """
+    if best.get("score") is None:
+        return True
+    best_key = tuple(best.get("key") or (best["score"], best["reward"]))
+    if not select_untrained:
+        return (float(trained), *key) > (float(best.get("trained", True)), *best_key)
+    return tuple(key) > best_key
 
 
 def warming_up(step: int, warmup_steps: int, buffers: Sequence) -> bool:
@@ -163,12 +183,10 @@ class Trainer:
         self._log_eval(res, "eval", self.paths["eval_log"])
         if self.online_evaluator is not None:
             self._log_eval(self.online_evaluator(), "eval_online", self.paths["eval_online_log"])
-        best = self.run.best
         key = selection_key(res, self.cfg.eval.select)
-        # a run from before eval.select kept (mean success, mean reward) as its best's key
-        best_key = best.get("key") or (best["score"], best["reward"])
-        if best["score"] is None or key > tuple(best_key):
-            self._keep_best(res, key)
+        trained = self.updater.updates > 0
+        if beats_best(key, trained, self.run.best, bool(self.cfg.eval.select_untrained)):
+            self._keep_best(res, key, trained)
         self.metrics.postfix["eval"] = f"{res['mean_success']:.2f}"
         self.last_eval = res
         return res
@@ -236,9 +254,10 @@ class Trainer:
         with open(path, "a") as f:
             f.write(json.dumps({"step": self.run.step, "updates": self.updater.updates, **res}) + "\n")
 
-    def _keep_best(self, res: dict[str, Any], key: tuple[float, ...]) -> None:
+    def _keep_best(self, res: dict[str, Any], key: tuple[float, ...], trained: bool) -> None:
         step = self.run.step
-        self.run.best.update(score=res["mean_success"], reward=res["mean_reward"], step=step, key=list(key))
+        self.run.best.update(score=res["mean_success"], reward=res["mean_reward"], step=step, key=list(key),
+                             trained=bool(trained))
         save_actor(self.run_dir, self.eval_actor, self.meta, "best", step=step, mean_success=res["mean_success"],
                    mean_reward=res["mean_reward"])
         save_best(self.run_dir, self.cfg, step, res, self.loss, self.average)
