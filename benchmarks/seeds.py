@@ -259,19 +259,20 @@ def main(argv: list[str] | None = None) -> int:
                      (dr.name,) if dr else (), args.groups, args.sweep_points)
     root.mkdir(parents=True, exist_ok=True)
     run_jobs(jobs, max_parallel=args.jobs, echo=lambda m: print(m, file=sys.stderr))
-    teacher = {k: json.loads((root / f"eval{tag}-{k}.json").read_text())["success"] for k in seeds}
+    read = lambda f: json.loads((root / f).read_text())  # noqa: E731
+    teacher = {k: read(f"eval{tag}-{k}.json")["success"] for k in seeds}
     result = {"config": args.config, "overrides": list(args.overrides), "trials_per_task": args.trials,
               "eval_seed": args.eval_seed, "which": args.which, "target": args.target,
               "seeds": {str(k): {"teacher": teacher[k]} for k in seeds}, "teacher": summarise(teacher, args.target)}
     for k in seeds:
         result["seeds"][str(k)].update(training_record(root / f"seed{k}"))
+
     def add_part(part: str, per_seed: dict[int, dict[str, float]]) -> None:
         """Each seed's cells under ``seeds.<k>.<part>`` and their summary under ``<part>``."""
         for k in seeds:
             result["seeds"][str(k)][part] = per_seed[k]
         result[part] = summarise(per_seed, args.target)
 
-    read = lambda f: json.loads((root / f).read_text())  # noqa: E731
     if args.distill:
         st = {k: read(f"eval-student{tag}-{k}.json") for k in seeds}
         for k in seeds:  # why the student's episodes failed, per cell (force_limit, timeout, ...)
