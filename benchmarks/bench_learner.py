@@ -3,7 +3,9 @@
 (a) ``sac``:    SACLoss, one summed backward, Adam, SoftUpdate.
 (b) ``mtsac``:  ``fitrl.training.update.SACUpdater`` as ``fitrl train`` runs it: MTSACLoss.task_gradients
                 (per-task α, Eq. 21; all per-task gradients of Eq. 19 from one backward pass), PCGrad
-                (Eq. 20) separately for the actor and the critics, Adam, SoftUpdate.
+                (Eq. 20) separately for the actor and the critics, Adam, SoftUpdate; the LSTM recurrences
+                as ``--recurrence`` (default ``compiled``, the config default ``loss.lstm_recurrence``).
+(c) ``mtsac_eager``: (b) with the eager recurrence (``loss.lstm_recurrence=eager``), when (b) is compiled.
 Optional (``--variants``): ``mtsac_pergroup`` (the previous path: per-task sub-graphs, one
 ``autograd.grad`` per task), ``mtsac_nosplit`` (one forward on the whole batch, PCGrad from the
 stacked per-task vector) and ``mtsac_sum`` (MTSACLoss, plain summed backward, no PCGrad).
@@ -95,9 +97,10 @@ def run(args: argparse.Namespace) -> dict:
         if kind == "sac":
             loss = SACLoss(act, q, deactivate_vmap=vmap_off)
         else:
-            loss = MTSACLoss(act, q, num_tasks=n_tasks, split_tasks=kind != "mtsac_nosplit")
+            loss = MTSACLoss(act, q, num_tasks=n_tasks, split_tasks=kind != "mtsac_nosplit",
+                             compile_recurrence=kind == "mtsac" and args.recurrence == "compiled")
         loss.make_value_estimator(ValueEstimators.TD0, gamma=0.99)
-        if kind == "mtsac":  # exactly what fitrl train runs (fused per-task gradients, Eq. 20, Adam, τ)
+        if kind in ("mtsac", "mtsac_eager"):  # exactly what fitrl train runs (fused per-task gradients, Eq. 20, Adam, τ)
             updater = SACUpdater(loss, pcgrad=True, tau=0.005)
 
             def update() -> float:
@@ -136,7 +139,7 @@ def run(args: argparse.Namespace) -> dict:
 
         return step
 
-    kinds = ["sac", "mtsac"] + (["mtsac_pergroup", "mtsac_nosplit", "mtsac_sum"] if args.variants else [])
+    kinds = ["sac", "mtsac"] + (["mtsac_eager"] if args.recurrence == "compiled" else []) + (["mtsac_pergroup", "mtsac_nosplit", "mtsac_sum"] if args.variants else [])
     steps = {kind: build(kind) for kind in kinds}
     for step in steps.values():  # first calls allocate; not timed
         for _ in range(args.warmup):
@@ -167,6 +170,7 @@ def run(args: argparse.Namespace) -> dict:
             "obs": [m, d],
             "action_dim": a,
             "threads": args.threads,
+            "recurrence": args.recurrence,
             "iters": args.pairs * per_block,
             "pairs": args.pairs,
             "updates_per_block": per_block,
@@ -196,6 +200,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--obs-dim", type=int, default=40)
     p.add_argument("--action-dim", type=int, default=10)
     p.add_argument("--threads", type=int, default=1, help="torch threads (fitrl train: 1)")
+    p.add_argument("--recurrence", choices=["compiled", "eager"], default="compiled",
+                   help="the mtsac side's LSTM recurrence (loss.lstm_recurrence; compiled adds mtsac_eager)")
     p.add_argument("--warmup", type=int, default=3, help="untimed updates per side first")
     p.add_argument("--iters", type=int, default=100, help="measured updates per side, split over --pairs blocks")
     p.add_argument("--pairs", type=int, default=10, help="measured pairs (one block per side each)")

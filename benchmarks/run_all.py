@@ -74,6 +74,10 @@ def summarise(env: dict, learner: dict) -> tuple[dict, dict]:
         key = f"mtsac_pcgrad_updates_per_s_over_sacloss_{label}"
         ratios[key] = v["ratio_median"]
         spreads[key] = _spread(v)
+        if "mtsac_eager" in v.get("ratios_vs_sac", {}):  # the same with loss.lstm_recurrence=eager
+            eager = v["ratios_vs_sac"]["mtsac_eager"]
+            ratios[f"{key}_eager_recurrence"] = eager["ratio_median"]
+            spreads[f"{key}_eager_recurrence"] = _spread(eager)
     return ratios, spreads
 
 

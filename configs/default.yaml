@@ -52,6 +52,7 @@ loss:
   pcgrad_reduction: mean  # mean | sum (PCGrad paper Alg. 1)
   pcgrad_scope: joint  # joint (both critics' gradients together) | per_critic (Eq. 20 per critic, as the paper; lower T1 on 2 seeds, docs/learning.md)
   critic_warmup_updates: 0  # first updates train critics and alpha only
+  lstm_recurrence: compiled  # compiled (torch.compile of the LSTM recurrences in the PCGrad update: same values to float rounding, faster; eager where compiling fails) | eager (every run trained at <= fcec9fc)
   adam_kernel: auto     # auto (PyTorch's fused Adam where the device supports it) | fused | per_parameter (the loop every run trained at <= febe533 used; not bit-equal to fused)
 
 actor_average:         # Polyak average of the actor's weights (fitrl.training.averaging)

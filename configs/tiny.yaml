@@ -10,6 +10,8 @@ env:
   variation: none
 network:
   preset: tiny
+loss:
+  lstm_recurrence: eager  # no compile per test process (tests/test_compiled_recurrence.py covers compiled)
 buffer:
   capacity_per_task: 1000
 collection:

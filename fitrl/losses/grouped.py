@@ -27,10 +27,13 @@ Example:
 
 from __future__ import annotations
 
+import warnings
+from typing import Callable
+
 import torch
 from torch import Tensor, nn
 
-__all__ = ["grouped_linear", "grouped_lstm_last", "grouped_mlp", "grouped_encoder", "supports_grouped"]
+__all__ = ["compiled_lstm_recurrence", "grouped_linear", "grouped_lstm_last", "lstm_recurrence", "grouped_mlp", "grouped_encoder", "supports_grouped"]
 
 
 def grouped_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
@@ -39,34 +42,80 @@ def grouped_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:
     return y if bias is None else y + bias.unsqueeze(-2)
 
 
-def grouped_lstm_last(x: Tensor, lstm: nn.LSTM) -> Tensor:
-    """Last time step's output of ``lstm`` (batch_first) on ``x [*G', b, T, D]`` -> ``[*G, b, H]``."""
-    if lstm.bidirectional or lstm.proj_size or not lstm.batch_first or not lstm.bias:
-        raise ValueError("grouped_lstm_last supports unidirectional batch_first LSTMs with biases, "
-                         "without projections")
+def lstm_recurrence(x: Tensor, *weights: Tensor) -> Tensor:
+    """Last hidden state of a stacked LSTM on ``x [*G', b, T, D]``; ``weights`` per layer
+    ``(W_ih [*G, 4H, in], W_hh [*G, 4H, H], b [*G, 4H])`` (``b`` = b_ih + b_hh), gate order i, f, g, o.
+
+    A pure tensor function, so :func:`compiled_lstm_recurrence` can fuse each step's gate arithmetic.
+    """
     inp = x
-    h = None
-    for layer in range(lstm.num_layers):
-        w_ih = getattr(lstm, f"weight_ih_l{layer}")
-        w_hh = getattr(lstm, f"weight_hh_l{layer}")
-        bias = getattr(lstm, f"bias_ih_l{layer}") + getattr(lstm, f"bias_hh_l{layer}")
+    h = x
+    num_layers = len(weights) // 3
+    for layer in range(num_layers):
+        w_ih, w_hh, bias = weights[3 * layer: 3 * layer + 3]
         b, t_len, d = inp.shape[-3:]
         xi = grouped_linear(inp.reshape(*inp.shape[:-3], b * t_len, d), w_ih, bias)
         xi = xi.reshape(*xi.shape[:-2], b, t_len, xi.shape[-1])  # [*G, b, T, 4H]
         w_hh_t = w_hh.transpose(-1, -2)
-        h = c = None
+        c = None
         outs = []
-        for x_t in xi.unbind(-2):  # unbind: one backward node, not a zero-filled copy per step
-            gates = x_t if h is None else x_t + torch.matmul(h, w_hh_t)
+        for step, x_t in enumerate(xi.unbind(-2)):  # unbind: one backward node, not a zero-filled copy per step
+            gates = x_t if step == 0 else x_t + torch.matmul(h, w_hh_t)
             i, f, g, o = gates.chunk(4, -1)
             i, f, o, g = torch.sigmoid(i), torch.sigmoid(f), torch.sigmoid(o), torch.tanh(g)
             c = i * g if c is None else f * c + i * g
             h = o * torch.tanh(c)
-            if layer < lstm.num_layers - 1:
+            if layer < num_layers - 1:
                 outs.append(h)
-        if layer < lstm.num_layers - 1:
+        if layer < num_layers - 1:
             inp = torch.stack(outs, -2)
     return h
+
+
+_COMPILED: dict[str, Callable[..., Tensor]] = {}
+
+
+def compiled_lstm_recurrence() -> Callable[..., Tensor]:
+    """:func:`lstm_recurrence` under ``torch.compile`` (static shapes: one graph per input shape,
+    compiled on first use and cached on disk by Inductor), created once per process.
+
+    Where compiling fails (e.g. no C++ compiler for Inductor), it warns once, naming the error, and
+    runs :func:`lstm_recurrence` eagerly from then on.
+    """
+    if "fn" not in _COMPILED:
+        compiled = torch.compile(lstm_recurrence, dynamic=False, fullgraph=True)
+
+        def run(x: Tensor, *weights: Tensor) -> Tensor:
+            if _COMPILED.get("failed"):
+                return lstm_recurrence(x, *weights)
+            try:
+                return compiled(x, *weights)
+            except Exception as err:  # noqa: BLE001 - any compiler failure: eager gives the same values
+                _COMPILED["failed"] = True
+                warnings.warn(f"torch.compile of the LSTM recurrence failed ({type(err).__name__}: "
+                              f"{str(err).splitlines()[0] if str(err) else ''}); running it eagerly",
+                              RuntimeWarning, stacklevel=2)
+                return lstm_recurrence(x, *weights)
+
+        _COMPILED["fn"] = run
+    return _COMPILED["fn"]
+
+
+def grouped_lstm_last(x: Tensor, lstm: nn.LSTM, compiled: bool = False) -> Tensor:
+    """Last time step's output of ``lstm`` (batch_first) on ``x [*G', b, T, D]`` -> ``[*G, b, H]``.
+
+    ``compiled``: run the recurrence through :func:`compiled_lstm_recurrence` (same values to float
+    rounding, tested).
+    """
+    if lstm.bidirectional or lstm.proj_size or not lstm.batch_first or not lstm.bias:
+        raise ValueError("grouped_lstm_last supports unidirectional batch_first LSTMs with biases, "
+                         "without projections")
+    weights: list[Tensor] = []
+    for layer in range(lstm.num_layers):
+        weights += [getattr(lstm, f"weight_ih_l{layer}"), getattr(lstm, f"weight_hh_l{layer}"),
+                    getattr(lstm, f"bias_ih_l{layer}") + getattr(lstm, f"bias_hh_l{layer}")]
+    fn = compiled_lstm_recurrence() if compiled else lstm_recurrence
+    return fn(x, *weights)
 
 
 def grouped_mlp(x: Tensor, mlp: nn.Sequential) -> Tensor:
@@ -87,11 +136,12 @@ def grouped_mlp(x: Tensor, mlp: nn.Sequential) -> Tensor:
     return x
 
 
-def grouped_encoder(observation: Tensor, encoder: nn.Module) -> Tensor:
-    """:class:`fitrl.models.networks.StackEncoder` on ``[*G', b, m, D]`` -> ``[*G, b, features]``."""
+def grouped_encoder(observation: Tensor, encoder: nn.Module, compiled: bool = False) -> Tensor:
+    """:class:`fitrl.models.networks.StackEncoder` on ``[*G', b, m, D]`` -> ``[*G, b, features]``
+    (``compiled``: see :func:`grouped_lstm_last`)."""
     if encoder.lstm is None:
         return observation.flatten(-2)
-    return grouped_lstm_last(observation, encoder.lstm)
+    return grouped_lstm_last(observation, encoder.lstm, compiled)
 
 
 def supports_grouped(module: nn.Module) -> bool:

@@ -72,6 +72,12 @@ class MTSACLoss(SACLoss):
         split_tasks: group the batch by task and run the networks once per task (default ``True``;
             see module docstring). ``False`` runs them once on the whole batch (per-task means via
             ``index_add``); the losses are the same.
+        compile_recurrence: in :meth:`task_gradients` (PCGrad's fused path), run the LSTM recurrences
+            (grouped actor and critics, and the no-grad next-action and target passes) through
+            ``torch.compile`` (:func:`fitrl.losses.grouped.compiled_lstm_recurrence`): the same values
+            to float rounding, ~15 % faster per update at the default networks
+            (``benchmarks/results/bench_all.json``); the first update compiles (seconds, cached on
+            disk). Falls back to eager, with a warning, where the compiler fails.
 
     Output keys: ``loss_actor``, ``loss_qvalue``, ``loss_alpha`` (scalars), ``loss_actor_per_task``,
     ``loss_qvalue_per_task``, ``loss_alpha_per_task``, ``entropy_per_task``, ``task_count``, ``alpha``
@@ -134,6 +140,7 @@ class MTSACLoss(SACLoss):
         separate_losses: bool = False,
         deactivate_vmap: bool = True,
         split_tasks: bool = True,
+        compile_recurrence: bool = False,
     ) -> None:
         check_int("num_tasks", num_tasks, lo=1)
         check_int("num_qvalue_nets", num_qvalue_nets, lo=1)
@@ -158,6 +165,7 @@ class MTSACLoss(SACLoss):
         )
         self.num_tasks = num_tasks
         self.split_tasks = split_tasks
+        self.compile_recurrence = bool(compile_recurrence)
         # Eq. 21: one log α per task.
         device = self.log_alpha.device
         del self.log_alpha

@@ -101,6 +101,20 @@ def _alpha_grad(loss: MTSACLoss, loss_alpha: Tensor) -> Tensor:
     return torch.zeros_like(loss.log_alpha)
 
 
+def _grouped_target_values(loss: MTSACLoss, td_s: TensorDictBase, task_s: Tensor, a2: Tensor, lp2: Tensor) -> Tensor:
+    """``MTSACLoss._target_values`` with both target critics in one grouped, compiled pass (no grad)."""
+    nq = loss.num_qvalue_nets
+    qnet = loss.qvalue_network.module
+    next_td = td_s.get("next")
+    with loss.target_qvalue_network_params.to_module(loss.qvalue_network, preserve_module_state=False), \
+            torch.no_grad():
+        enc = grouped_encoder(next_td.get(loss.qvalue_network.in_keys[0]).unsqueeze(0), qnet.encoder, True)
+        enc = enc.expand(nq, *enc.shape[1:])  # [nq, B, H]
+        next_q = grouped_mlp(torch.cat([enc, a2.expand(nq, *a2.shape)], -1), qnet.head).squeeze(-1).amin(0)
+    next_v = (next_q - loss._alpha[task_s] * lp2).unsqueeze(-1)
+    return loss.value_estimator.value_estimate(td_s, next_value=next_v).squeeze(-1)
+
+
 def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients:
     """See :meth:`MTSACLoss.task_gradients` (the method calls this)."""
     keys = loss.tensor_keys
@@ -119,6 +133,7 @@ def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients
     else:
         td_s, task_s = td, task
     alpha, log_alpha = loss._alpha, loss.log_alpha
+    compiled = bool(getattr(loss, "compile_recurrence", False))
     nq = loss.num_qvalue_nets
     actor, a_params = loss.actor_network, loss.actor_network_params
     net = loss._fast_actor[0]
@@ -131,20 +146,29 @@ def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients
     a_exp = a_params.apply(lambda p: p.expand(n, *p.shape) if p.requires_grad else p.unsqueeze(0))
     with set_exploration_type(ExplorationType.RANDOM):
         with a_params.to_module(actor, preserve_module_state=False), torch.no_grad():
-            a2, lp2 = compute_rsample_log_prob(loss._actor_dist(td_s.get("next")))
+            if compiled:  # the compiled recurrence instead of nn.LSTM (mkldnn) for a'
+                next_obs = td_s.get("next").get(loss._fast_actor[1])
+                loc2, scale2 = net.param_extractor(net.head(grouped_encoder(next_obs, net.encoder, True)))
+                dist2 = dist_mod.distribution_class(loc2, scale2, **dist_mod.distribution_kwargs)
+            else:
+                dist2 = loss._actor_dist(td_s.get("next"))
+            a2, lp2 = compute_rsample_log_prob(dist2)
         with a_exp.to_module(actor, preserve_module_state=False):
-            loc, scale = net.param_extractor(grouped_mlp(grouped_encoder(obs_g, net.encoder), net.head))
+            loc, scale = net.param_extractor(grouped_mlp(grouped_encoder(obs_g, net.encoder, compiled), net.head))
         dist = dist_mod.distribution_class(loc, scale, **dist_mod.distribution_kwargs)
         a_pi, lp = compute_rsample_log_prob(dist)  # [n, b, A], [n, b]
 
-    y = loss._target_values(td_s, task_s, a2, lp2).reshape(n, b)
+    if compiled:
+        y = _grouped_target_values(loss, td_s, task_s, a2, lp2).reshape(n, b)
+    else:
+        y = loss._target_values(td_s, task_s, a2, lp2).reshape(n, b)
 
     q_params = loss.qvalue_network_params
     q_keys = _trainable(q_params)
     q_exp = q_params.apply(lambda p: p.unsqueeze(1).expand(p.shape[0], n, *p.shape[1:]))
     qnet = loss.qvalue_network.module
     with q_exp.to_module(loss.qvalue_network, preserve_module_state=False):
-        enc = grouped_encoder(obs_g.unsqueeze(0), qnet.encoder)  # [2, n, b, H] (MLP extractor: [1, …])
+        enc = grouped_encoder(obs_g.unsqueeze(0), qnet.encoder, compiled)  # [2, n, b, H] (MLP extractor: [1, …])
         enc = enc.expand(nq, *enc.shape[1:])
         q_data = grouped_mlp(torch.cat([enc, act_g.expand(nq, *act_g.shape)], -1), qnet.head).squeeze(-1)
     q_det = loss._cached_detached_qvalue_params.apply(lambda p: p.unsqueeze(1))

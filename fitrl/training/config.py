@@ -57,6 +57,8 @@ VISION_KINDS = ("analytic", "rendered", "ground_truth")
 SELECT_MODES = ("mean", "worst_task")
 #: loss.adam_kernel -> SACUpdater(fused_adam=...): None picks fused where the device supports it.
 ADAM_KERNELS = {"auto": None, "fused": True, "per_parameter": False}
+#: loss.lstm_recurrence -> MTSACLoss(compile_recurrence=...)
+LSTM_RECURRENCES = {"compiled": True, "eager": False}
 RUN_CONTROL_KEYS = ("name", "runs_dir", "total_steps", "threads", "eval", "checkpoint", "logger")
 _OPEN_MAPPINGS = (("env", "variation_overrides"),)
 
@@ -256,6 +258,7 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     _choice("loss.pcgrad_scope", lo.pcgrad_scope, ("joint", "per_critic"))
     _int("loss.critic_warmup_updates", lo.critic_warmup_updates, 0)
     _choice("loss.adam_kernel", lo.adam_kernel, tuple(ADAM_KERNELS))
+    _choice("loss.lstm_recurrence", lo.lstm_recurrence, tuple(LSTM_RECURRENCES))
     tau = cfg.actor_average.tau
     if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not 0.0 <= tau <= 1.0:
         raise ConfigError(f"actor_average.tau={tau!r}: expected a number in [0, 1] (0 = off)")

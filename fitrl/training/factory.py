@@ -35,7 +35,7 @@ from fitrl.envs.config import SimConfig
 from fitrl.envs.tasks import FitRange, Task, decompose_fit_range, sample_batch_fits
 from fitrl.losses import MTSACLoss
 from fitrl.models.networks import make_actor, make_qvalue, network_kwargs
-from fitrl.training.config import ADAM_KERNELS, batch_per_task, episode_config, episode_mm, to_container, variation_config
+from fitrl.training.config import ADAM_KERNELS, LSTM_RECURRENCES, batch_per_task, episode_config, episode_mm, to_container, variation_config
 from fitrl.training.update import SACUpdater
 from fitrl.transforms.controller import DEFAULT_K_HAT, FVFCController
 from fitrl.transforms.methods import method_spec
@@ -146,7 +146,8 @@ def make_loss(cfg: DictConfig, actor, qvalues, num_tasks: int) -> MTSACLoss:
     te = cfg.loss.target_entropy
     loss = MTSACLoss(actor, list(qvalues), num_tasks=num_tasks, loss_function=cfg.loss.loss_function,
                      alpha_init=float(cfg.loss.alpha_init),
-                     target_entropy="auto" if te == "auto" else float(te))
+                     target_entropy="auto" if te == "auto" else float(te),
+                     compile_recurrence=LSTM_RECURRENCES[str(cfg.loss.lstm_recurrence)])
     loss.make_value_estimator(ValueEstimators.TD0, gamma=float(cfg.loss.gamma))
     return loss
 
