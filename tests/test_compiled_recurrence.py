@@ -49,7 +49,7 @@ def test_a_failing_compiler_falls_back_to_eager(monkeypatch):
             raise RuntimeError("no C++ compiler")
         return fail
 
-    monkeypatch.setattr(grouped, "_COMPILED", {})
+    monkeypatch.setattr(grouped, "_COMPILED", [])
     monkeypatch.setattr(torch, "compile", broken)
     fn = compiled_lstm_recurrence()
     x, w = torch.randn(2, 3, 4), [torch.randn(8, 4), torch.randn(8, 2), torch.randn(8)]

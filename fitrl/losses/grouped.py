@@ -72,7 +72,26 @@ def lstm_recurrence(x: Tensor, *weights: Tensor) -> Tensor:
     return h
 
 
-_COMPILED: dict[str, Callable[..., Tensor]] = {}
+class _CompiledRecurrence:
+    """:func:`lstm_recurrence` through ``torch.compile``, eager from the first compiler failure on."""
+
+    def __init__(self) -> None:
+        self._compiled = torch.compile(lstm_recurrence, dynamic=False, fullgraph=True)
+        self.failed = False
+
+    def __call__(self, x: Tensor, *weights: Tensor) -> Tensor:
+        if not self.failed:
+            try:
+                return self._compiled(x, *weights)
+            except Exception as err:  # noqa: BLE001 - any compiler failure: eager gives the same values
+                self.failed = True
+                first = str(err).splitlines()[0] if str(err) else ""
+                warnings.warn(f"torch.compile of the LSTM recurrence failed ({type(err).__name__}: {first}); "
+                              f"running it eagerly", RuntimeWarning, stacklevel=2)
+        return lstm_recurrence(x, *weights)
+
+
+_COMPILED: list[_CompiledRecurrence] = []
 
 
 def compiled_lstm_recurrence() -> Callable[..., Tensor]:
@@ -82,23 +101,9 @@ def compiled_lstm_recurrence() -> Callable[..., Tensor]:
     Where compiling fails (e.g. no C++ compiler for Inductor), it warns once, naming the error, and
     runs :func:`lstm_recurrence` eagerly from then on.
     """
-    if "fn" not in _COMPILED:
-        compiled = torch.compile(lstm_recurrence, dynamic=False, fullgraph=True)
-
-        def run(x: Tensor, *weights: Tensor) -> Tensor:
-            if _COMPILED.get("failed"):
-                return lstm_recurrence(x, *weights)
-            try:
-                return compiled(x, *weights)
-            except Exception as err:  # noqa: BLE001 - any compiler failure: eager gives the same values
-                _COMPILED["failed"] = True
-                warnings.warn(f"torch.compile of the LSTM recurrence failed ({type(err).__name__}: "
-                              f"{str(err).splitlines()[0] if str(err) else ''}); running it eagerly",
-                              RuntimeWarning, stacklevel=2)
-                return lstm_recurrence(x, *weights)
-
-        _COMPILED["fn"] = run
-    return _COMPILED["fn"]
+    if not _COMPILED:
+        _COMPILED.append(_CompiledRecurrence())
+    return _COMPILED[0]
 
 
 def grouped_lstm_last(x: Tensor, lstm: nn.LSTM, compiled: bool = False) -> Tensor:
