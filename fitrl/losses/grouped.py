@@ -33,7 +33,8 @@ from typing import Callable
 import torch
 from torch import Tensor, nn
 
-__all__ = ["compiled_lstm_recurrence", "grouped_linear", "grouped_lstm_last", "lstm_recurrence", "grouped_mlp", "grouped_encoder", "supports_grouped"]
+__all__ = ["compiled_lstm_recurrence", "grouped_encoder", "grouped_linear", "grouped_lstm_last", "grouped_mlp",
+           "lstm_recurrence", "supports_grouped"]
 
 
 def grouped_linear(x: Tensor, weight: Tensor, bias: Tensor | None) -> Tensor:

@@ -314,6 +314,11 @@ class MTSACLoss(SACLoss):
             with p.to_module(self.qvalue_network, preserve_module_state=False):
                 q = self._q_head(self._encode(next_td), a2)
             next_q = q if next_q is None else torch.minimum(next_q, q)
+        return self._target_from_next_q(td_sorted, task_sorted, next_q, lp2)
+
+    def _target_from_next_q(self, td_sorted: TensorDictBase, task_sorted: Tensor, next_q: Tensor,
+                            lp2: Tensor) -> Tensor:
+        """``y`` of Eq. 19 from ``min_k Q̄_k(s', a')`` ``[B]`` and ``log π(a')``."""
         # min_k(Q_k - α log π) == min_k(Q_k) - α log π
         next_v = (next_q - self._alpha[task_sorted] * lp2).unsqueeze(-1)
         return self.value_estimator.value_estimate(td_sorted, next_value=next_v).squeeze(-1)

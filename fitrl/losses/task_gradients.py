@@ -111,8 +111,7 @@ def _grouped_target_values(loss: MTSACLoss, td_s: TensorDictBase, task_s: Tensor
         enc = grouped_encoder(next_td.get(loss.qvalue_network.in_keys[0]).unsqueeze(0), qnet.encoder, True)
         enc = enc.expand(nq, *enc.shape[1:])  # [nq, B, H]
         next_q = grouped_mlp(torch.cat([enc, a2.expand(nq, *a2.shape)], -1), qnet.head).squeeze(-1).amin(0)
-    next_v = (next_q - loss._alpha[task_s] * lp2).unsqueeze(-1)
-    return loss.value_estimator.value_estimate(td_s, next_value=next_v).squeeze(-1)
+    return loss._target_from_next_q(td_s, task_s, next_q, lp2)
 
 
 def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients:
@@ -133,7 +132,7 @@ def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients
     else:
         td_s, task_s = td, task
     alpha, log_alpha = loss._alpha, loss.log_alpha
-    compiled = bool(getattr(loss, "compile_recurrence", False))
+    compiled = loss.compile_recurrence
     nq = loss.num_qvalue_nets
     actor, a_params = loss.actor_network, loss.actor_network_params
     net = loss._fast_actor[0]
