@@ -15,6 +15,13 @@ meet ``--target``; with the command, commit, date and cores.
 settings ``fitrl run`` gives it (``configs/run/default.yaml``: ``baselines.dr``, MTRL's env-step
 budget) and evaluates it on the same cells, with PD − DR margins per seed and their spread.
 
+``--baselines`` also evaluates the constant baselines FVFC-CP and FBCC (no training: once, on the
+same cells). ``forces`` (always written) compares the methods' force maxima per seed (paper Tables
+4–5): per method the mean over the T1–T4 cells of the per-episode maxima (successful episodes,
+the evaluation's filtered metric) of |F_x|, |F_y| (``lateral_n``), |F_z| (``axial_n``) and |M_x|,
+|M_y|, |M_z| (``moment_nm``); which seeds have the student (FVFC-MTRL-PD) lowest of all methods
+there; and PD − DR per seed with its spread.
+
 ``--which final`` evaluates (and, with ``--distill``, distils from) the last actor instead of the best
 training evaluation's, into files of its own (``eval-final-K.json``, ``seedK/student-buffer-final``), so
 both choices sit side by side in one runs folder.
@@ -125,6 +132,40 @@ def summarise(per_seed: dict[int, dict[str, float]], target: float) -> dict:
             "n_meeting_target": len(meeting), "n_seeds": len(per_seed)}
 
 
+CONSTANT_BASELINES = ("fvfc-cp", "fbcc")  # no training: evaluated once per call with --baselines
+FORCE_METRICS = {"lateral_n": ("max_force_n", (0, 1)), "axial_n": ("max_force_n", (2,)),
+                 "moment_nm": ("max_moment_nm", (0, 1, 2))}
+
+
+def force_means(rows: list[dict], cells: list[str]) -> dict[str, float | None]:
+    """Mean over ``cells`` of each :data:`FORCE_METRICS` entry (its axes averaged) of one evaluation's rows;
+    None where a cell had no successful episode (no maxima)."""
+    by_task = {r["task"]: r for r in rows}
+    missing = [c for c in cells if c not in by_task]
+    if missing:
+        raise ValueError(f"evaluation has no rows for cells {missing}")
+    out: dict[str, float | None] = {}
+    for name, (key, axes) in FORCE_METRICS.items():
+        vals = [by_task[c][key][a] for c in cells for a in axes]
+        out[name] = None if any(v is None for v in vals) else sum(vals) / len(vals)
+    return out
+
+
+def force_comparison(per_seed: dict[int, dict[str, dict[str, float | None]]], pd: str = "fvfc-mtrl-pd",
+                     dr: str = "dr") -> dict:
+    """Which seeds have ``pd`` lowest of all methods on each force metric, and PD − DR per seed with
+    its spread (``pd_minus_dr``, when DR was evaluated)."""
+    lowest, diff = {}, {}
+    for name in FORCE_METRICS:
+        lowest[name] = sorted(k for k, ms in per_seed.items() if ms[pd][name] is not None and all(
+            v[name] is None or ms[pd][name] <= v[name] for m, v in ms.items() if m != pd))
+        if all(dr in ms and ms[dr][name] is not None and ms[pd][name] is not None for ms in per_seed.values()):
+            d = {str(k): ms[pd][name] - ms[dr][name] for k, ms in sorted(per_seed.items())}
+            diff[name] = {"per_seed": d, "mean": sum(d.values()) / len(d), "min": min(d.values()),
+                          "max": max(d.values())}
+    return {"seeds_pd_lowest": lowest, "pd_minus_dr": diff or None}
+
+
 def _py(*args: str) -> tuple[str, ...]:
     return (sys.executable, *args)
 
@@ -178,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dr", action="store_true",
                    help="with --distill: also train domain randomisation per seed (fitrl run's DR settings) and "
                         "evaluate it on the student's cells")
+    p.add_argument("--baselines", action="store_true",
+                   help="with --distill: also evaluate the constant baselines FVFC-CP and FBCC on the same cells")
     p.add_argument("--target", type=float, default=0.95, help="success rate per subtask counted as met")
     p.add_argument("--jobs", type=int, default=2, help="seeds trained at once")
     p.add_argument("--runs-dir", default=str(ROOT / "runs" / "seeds"))
@@ -210,6 +253,8 @@ def main(argv: list[str] | None = None) -> int:
             check_int("--sweep-points", args.sweep_points, lo=2)
             if not args.distill:
                 raise ValueError("--sweep-points evaluates the student on the fit sweep: give --distill too")
+        if args.baselines and not args.distill:
+            raise ValueError("--baselines compares the constant baselines with the student: give --distill too")
         if args.dr and not args.distill:
             raise ValueError("--dr compares domain randomisation with the student: give --distill too")
         from fitrl.training.config import load_config, validate_config
@@ -257,6 +302,12 @@ def main(argv: list[str] | None = None) -> int:
             jobs += [dr] if dr else []
             add_eval(f"eval-dr{tag}-{k}", dr_run, "dr", args.which, root / f"eval-dr{tag}-{k}.json",
                      (dr.name,) if dr else (), args.groups, args.sweep_points)
+    if args.baselines:  # constant gains: one evaluation each, on the first seed's student cells
+        first = root / f"seed{seeds[0]}" / student_dir
+        distill_first = f"distill{tag}-{seeds[0]}"
+        dep = (distill_first,) if any(j.name == distill_first for j in jobs) else ()
+        for m in CONSTANT_BASELINES:
+            add_eval(f"eval-{m}", first, m, "best", root / f"eval-{m}.json", dep, args.groups)
     root.mkdir(parents=True, exist_ok=True)
     run_jobs(jobs, max_parallel=args.jobs, echo=lambda m: print(m, file=sys.stderr))
     read = lambda f: json.loads((root / f).read_text())  # noqa: E731
@@ -293,6 +344,24 @@ def main(argv: list[str] | None = None) -> int:
             name: margins({k: st[k][key] for k in seeds}, {k: dr[k][key] for k in seeds})
             for name, key, on in (("groups", "groups_success", args.groups),
                                   ("sweep", "sweep_success", args.sweep_points)) if on}
+    # force maxima per method and seed over T1-T4 (paper Tables 4-5)
+    cells = sorted(teacher[seeds[0]])
+    evals = {k: {"fvfc-mtrl": read(f"eval{tag}-{k}.json")} for k in seeds}
+    for k in seeds:
+        if args.distill:
+            evals[k]["fvfc-mtrl-pd"] = st[k]
+        if args.dr:
+            evals[k]["dr"] = dr[k]
+    const = {m: read(f"eval-{m}.json") for m in CONSTANT_BASELINES} if args.baselines else {}
+    if args.baselines:
+        result["baselines"] = {m: const[m]["success"] for m in CONSTANT_BASELINES}
+        if args.groups:
+            result["baselines_groups"] = {m: const[m]["groups_success"] for m in CONSTANT_BASELINES}
+    forces = {k: {m: force_means(e["rows"], cells) for m, e in {**evals[k], **const}.items()} for k in seeds}
+    result["forces"] = {"cells": cells, "metric": "mean over the cells of the per-episode maxima (successful "
+                        "episodes, filtered F/T); lateral_n: |F_x|, |F_y|; axial_n: |F_z|; moment_nm: |M_x|, |M_y|, |M_z|",
+                        "per_seed": {str(k): v for k, v in forces.items()},
+                        **(force_comparison(forces) if args.distill else {})}
     out = args.result or str(ROOT / "benchmarks" / "results" / f"seeds_{name}.json")
     write_and_print(out, result)
     return 0

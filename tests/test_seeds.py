@@ -38,6 +38,7 @@ def test_bad_input_is_refused_before_any_run_folder_is_made(tmp_path, capsys, ar
     (["--distill", "--sweep-points", "1"], "--sweep-points=1: expected an integer >= 2"),
     (["--sweep-points", "9"], "--sweep-points evaluates the student on the fit sweep: give --distill too"),
     (["--dr"], "--dr compares domain randomisation with the student: give --distill too"),
+    (["--baselines"], "--baselines compares the constant baselines with the student: give --distill too"),
 ])
 def test_sweep_and_dr_options_are_checked_before_any_work(tmp_path, capsys, argv, message):
     assert seeds.main([*argv, "--runs-dir", str(tmp_path / "runs"), "--result", str(tmp_path / "r.json")]) == 2
@@ -53,6 +54,33 @@ def test_margins_give_pd_minus_dr_per_seed_and_their_spread():
     assert m["per_seed"]["1"]["mean"] == pytest.approx(-0.1)
     assert m["min"] == pytest.approx(-0.1) and m["max"] == pytest.approx(0.0)
     assert m["seeds_pd_better"] == []
+
+
+def _row(task, fx, fy, fz, m):
+    return {"task": task, "max_force_n": [fx, fy, fz], "max_moment_nm": [m, m, None if m is None else 2 * m]}
+
+
+def test_force_means_average_the_axes_over_the_cells():
+    rows = [_row("T1", 0.2, 0.4, 3.0, 0.01), _row("T2", 0.4, 0.6, 1.0, 0.02), _row("G7", 9.0, 9.0, 9.0, 9.0)]
+    f = seeds.force_means(rows, ["T1", "T2"])
+    assert f["lateral_n"] == pytest.approx(0.4) and f["axial_n"] == pytest.approx(2.0)
+    assert f["moment_nm"] == pytest.approx((0.01 + 0.01 + 0.02 + 0.02 + 0.02 + 0.04) / 6)
+    assert seeds.force_means([_row("T1", None, None, None, None)], ["T1"])["lateral_n"] is None
+    with pytest.raises(ValueError, match=r"no rows for cells \['T3'\]"):
+        seeds.force_means(rows, ["T3"])
+
+
+def test_force_comparison_names_the_seeds_where_pd_is_lowest_and_pd_minus_dr():
+    f = lambda lat, mom: {"lateral_n": lat, "axial_n": 1.0, "moment_nm": mom}  # noqa: E731
+    per = {0: {"fvfc-mtrl-pd": f(0.2, 0.005), "dr": f(0.3, 0.004), "fvfc-cp": f(0.4, 0.006)},
+           1: {"fvfc-mtrl-pd": f(0.5, 0.003), "dr": f(0.3, 0.004), "fvfc-cp": f(None, None)}}
+    c = seeds.force_comparison(per)
+    assert c["seeds_pd_lowest"]["lateral_n"] == [0] and c["seeds_pd_lowest"]["moment_nm"] == [1]
+    assert c["seeds_pd_lowest"]["axial_n"] == [0, 1]  # ties count as lowest
+    d = c["pd_minus_dr"]["lateral_n"]
+    assert d["per_seed"] == {"0": pytest.approx(-0.1), "1": pytest.approx(0.2)}
+    assert d["min"] == pytest.approx(-0.1) and d["max"] == pytest.approx(0.2) and d["mean"] == pytest.approx(0.05)
+    assert seeds.force_comparison({0: {"fvfc-mtrl-pd": f(0.2, 0.005)}})["pd_minus_dr"] is None
 
 
 def test_dr_runs_get_exactly_the_training_fitrl_run_gives_dr():
