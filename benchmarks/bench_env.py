@@ -5,7 +5,13 @@
 (b) ``mujoco_batch``: the same per-env models stepped by ``mujoco.batch`` alone, same control
     trajectory (straight descents into the four subtasks), no TorchRL; ``mj_step_loop``: a plain
     Python loop of ``mujoco.mj_step`` over N MjData;
-(c) ``parallel_env``: TorchRL ``ParallelEnv`` of 2 single-robot fitrl envs (subprocesses).
+(c) ``parallel_env``: TorchRL ``ParallelEnv`` of 2 single-robot fitrl envs (subprocesses);
+(d) ``output_floor``: the raw batch's physics plus only the agent env's step output: every leaf of
+    its ``step_and_maybe_reset`` result made fresh from a numpy array (float64 → float32 where the
+    leaf is float), in the same nested TensorDicts (``_new_unsafe``, no validation), and the next root
+    sharing those leaves; nothing is computed. No agent env that TorchRL's collectors can step (one
+    that returns these keys) is faster: ``ratio_output_floor_vs_batch`` is the ceiling of
+    ``ratio_fitrl_agent_vs_batch`` at that N.
 
 For each N every side is built once, then the sides run in alternating short blocks
 (``benchmarks/_ab.py``: one warm-up round discarded, then ``--pairs`` rounds of one block per side,
@@ -69,7 +75,8 @@ Step = Callable[[], float]  # one control step of every env; returns the control
 
 #: ratio name -> (numerator side, denominator side), each taken per round
 RATIOS = {"fitrl_vs_batch": ("fitrl", "mujoco_batch"), "fitrl_agent_vs_batch": ("fitrl_agent", "mujoco_batch"),
-          "fitrl_vs_parallel_env": ("fitrl", "parallel_env"), "fitrl_agent_vs_fitrl": ("fitrl_agent", "fitrl")}
+          "fitrl_vs_parallel_env": ("fitrl", "parallel_env"), "fitrl_agent_vs_fitrl": ("fitrl_agent", "fitrl"),
+          "output_floor_vs_batch": ("output_floor", "mujoco_batch")}
 
 
 def descent_action(n: int) -> torch.Tensor:
@@ -137,6 +144,52 @@ def batch_side(n: int) -> Step:
     return step
 
 
+def output_floor_side(n: int, template: dict) -> Step:
+    """The raw batch's physics + the agent env's step output built from numpy, nothing computed (module doc (d)).
+
+    ``template``: the agent env's ``step_and_maybe_reset`` output (``{"td": ..., "next_root": ...}``) at
+    this N, for its nested keys, shapes and dtypes."""
+    from tensordict import TensorDict
+
+    physics = batch_side(n)
+    td, nxt = template["td"], template["next_root"]
+    batch = torch.Size([n])
+
+    def layout(t) -> dict:  # nested dict of (numpy source, dtype) per leaf
+        out = {}
+        for k, v in t.items():
+            if k == "next":
+                continue
+            if isinstance(v, torch.Tensor):
+                src = np.zeros(tuple(v.shape), dtype=np.float64 if v.is_floating_point() else v.numpy().dtype)
+                out[k] = (src, v.numpy().dtype)
+            else:
+                out[k] = layout(v)
+        return out
+
+    next_layout, root_only = layout(td.get("next")), {k: v for k, v in td.items() if k != "next"}
+
+    def build(lay: dict):
+        return TensorDict._new_unsafe({k: build(v) if isinstance(v, dict) else torch.from_numpy(v[0].astype(v[1]))
+                                       for k, v in lay.items()}, batch_size=batch)
+
+    def share(t, keys):  # the next root: the next step's leaves, fresh containers (as step_mdp makes)
+        return TensorDict._new_unsafe({k: share(v, v.keys()) if not isinstance(v, torch.Tensor) else v
+                                       for k, v in ((k, t.get(k)) for k in keys)}, batch_size=batch)
+
+    keep = [k for k in nxt.keys() if k in next_layout]
+    root = TensorDict._new_unsafe(root_only, batch_size=batch)  # the step input: "next" is set into it
+
+    def step() -> float:
+        physics()
+        new = build(next_layout)
+        root._set_str("next", new, validated=True, inplace=False)
+        share(new, keep)
+        return n
+
+    return step
+
+
 def loop_side(n: int) -> Step:
     sim = BatchSim(SimConfig(), 1)
     models = []
@@ -197,8 +250,13 @@ def bench_size(n: int, parallel: Step | None, seconds: float, pairs: int, warmup
     """All sides at N = ``n`` (the ParallelEnv side, if any, is shared), interleaved; one JSON row.
     Without a ParallelEnv its ratios are ``None``. ``composed``: one more side, the agent env with
     the composed TorchRL state chain (``make_agent_env(fused=False)``), ratio ``fitrl_agent_composed_vs_batch``."""
-    sides = {"fitrl": fitrl_side(n), "fitrl_agent": agent_step(make_agent(n), n),
-             "mujoco_batch": batch_side(n), "mj_step_loop": loop_side(n)}
+    agent = make_agent(n)
+    first = agent.reset()
+    first.set("action", torch.zeros(n, agent.action_spec.shape[-1]))
+    out, next_root = agent.step_and_maybe_reset(first)
+    sides = {"fitrl": fitrl_side(n), "fitrl_agent": agent_step(agent, n),
+             "mujoco_batch": batch_side(n), "mj_step_loop": loop_side(n),
+             "output_floor": output_floor_side(n, {"td": out, "next_root": next_root})}
     if composed:
         sides["fitrl_agent_composed"] = agent_step(make_agent(n, fused=False), n)
     if parallel is not None:
@@ -210,7 +268,8 @@ def bench_size(n: int, parallel: Step | None, seconds: float, pairs: int, warmup
     if composed:
         ratios["fitrl_agent_composed_vs_batch"] = res.ratio_stats("fitrl_agent_composed", "mujoco_batch")
         ratios["fitrl_agent_vs_composed"] = res.ratio_stats("fitrl_agent", "fitrl_agent_composed")
-    row: dict[str, Any] = {k: side[k]["median"] for k in ("fitrl", "fitrl_agent", "mujoco_batch", "mj_step_loop")}
+    row: dict[str, Any] = {k: side[k]["median"] for k in ("fitrl", "fitrl_agent", "mujoco_batch", "mj_step_loop",
+                                                          "output_floor")}
     row.update({f"ratio_{name}": ratios[name]["ratio_median"] if name in ratios else None for name in RATIOS})
     row.update({"pairs": pairs, "block_seconds": round(block, 4), "sides": side, "ratios": ratios})
     return row
