@@ -1,7 +1,8 @@
 """What gain schedule did a trained actor learn? k_F,z and |F_z| by true insertion depth, per outcome.
 
 Runs the deterministic actor of a ``fitrl train`` run on one subtask and bins every step by the true
-depth (``("privileged", "depth")``, which the policy does not see), separately for the episodes that
+depth (``("privileged", "depth")``, which the policy does not see); a task-agnostic actor (a student,
+DR) also runs on a batch group of Table 6 (``--task G7``); separately for the episodes that
 succeed and for each failure kind. With dz = dz_ref + k_F,z F_z (Eq. 8, dz_ref = −50 µm per step) a
 peg held back settles at F_z* = −dz_ref / k_F,z, so the printed ``equilibrium_force_n`` says whether a
 stuck peg would stay under the 5 N limit (``benchmarks/oracle_schedule.py``: 1.2e-5 at the rim → 4.2 N,
@@ -39,7 +40,13 @@ def profile(run: str, which: str, task: str, episodes: int, seed: int) -> dict:
     tasks = policy_tasks(meta, "train") if meta["task_encoding"] else policy_tasks(meta, "eval")
     names = [t.name for t in tasks]
     if task not in names:
-        raise SystemExit(f"--task {task!r}: expected one of {names}")
+        from fitrl.envs.tasks import batch_groups
+
+        groups = {g.name: g for g in batch_groups()}
+        if task not in groups or meta["task_encoding"]:  # a group has no task id: task-agnostic actors only
+            allowed = names + ([] if meta["task_encoding"] else list(groups))
+            raise SystemExit(f"--task {task!r}: expected one of {allowed}")
+        tasks, names = [groups[task]], [task]
     j = names.index(task)
     env = make_policy_env(meta, tasks, episodes, seed=seed, slot_tasks=[j] * episodes)
     ctrl = controller_from_meta(meta)

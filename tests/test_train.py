@@ -429,3 +429,16 @@ def test_the_untrained_start_is_not_kept_as_best(tmp_path):
     trained = [e for e in evals if e["updates"] > 0]
     best = max(trained, key=lambda r: (r["mean_success"], r["mean_reward"]))  # the first of equals
     assert s["best"]["step"] == best["step"] == load_checkpoint(run, "best")["step"]
+
+
+def test_gain_profile_runs_batch_groups_only_for_task_agnostic_actors(tiny_run):
+    """A multi-task actor needs a task id, which a batch group of Table 6 does not have: refused, naming
+    the tasks it can run."""
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
+    import gain_profile
+
+    run, _ = tiny_run
+    with pytest.raises(SystemExit, match=r"--task 'G7': expected one of \['T1', 'T2'"):
+        gain_profile.profile(str(run), "final", "G7", episodes=2, seed=0)
