@@ -62,6 +62,9 @@ from fitrl.envs.variation import EpisodeVariation, VariationConfig, sample_varia
 from fitrl.envs.wrench import gravity_compensate, insertion_point_lever, wrench_at_insertion_point
 
 FAILURE_CODES = {0: "none", 1: "force_limit", 2: "vision_limit", 3: "timeout", 4: "physics_fault"}
+#: ``PegInHoleEnv(subtask_fits=...)``: ``fixed`` (each task's one f, METHOD.md §1) | ``interval`` (a fresh
+#: f ~ U(task interval) at every reset: a batch's unknown fit inside its subtask)
+SUBTASK_FITS = ("fixed", "interval")
 
 
 class PegInHoleEnv(EnvBase):
@@ -74,6 +77,9 @@ class PegInHoleEnv(EnvBase):
         slot_tasks: initial task per slot (default: round-robin over ``tasks``).
         fit_sampler: optional ``rng -> fit (m)``: draws a fresh fit amount at every reset (domain
             randomisation); the slot keeps its task's geometry and task id.
+        subtask_fits: ``fixed`` (default: each task's own f, METHOD.md §1) or ``interval``: a fresh f
+            drawn uniformly from the slot's task interval (Eq. 2's sub-interval) at every reset, with
+            the episode seed's generator; every task needs an interval, and no ``fit_sampler``.
         variation: per-episode physical variation (:mod:`fitrl.envs.variation`), default none.
         nthread: simulation threads (default min(2, cpus)).
         seed: seeds misalignment and variation sampling.
@@ -94,14 +100,24 @@ class PegInHoleEnv(EnvBase):
         nthread: int | None = None,
         seed: int | None = None,
         device: str = "cpu",
+        subtask_fits: str = "fixed",
     ) -> None:
         if len(tasks) < 1:
             raise ValueError("need at least one task")
+        if subtask_fits not in SUBTASK_FITS:
+            raise ValueError(f"subtask_fits={subtask_fits!r}; allowed: {', '.join(SUBTASK_FITS)}")
+        if subtask_fits == "interval":
+            if fit_sampler is not None:
+                raise ValueError("subtask_fits='interval' draws each task's own fits: give no fit_sampler")
+            missing = [t.name for t in tasks if t.interval is None]
+            if missing:
+                raise ValueError(f"subtask_fits='interval' needs every task's fit interval; none for {missing}")
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.tasks = list(tasks)
         self.config = config or SimConfig()
         self.num_envs = num_envs
         self.fit_sampler = fit_sampler
+        self.subtask_fits = subtask_fits
         self.variation = variation or VariationConfig.none()
         slot_tasks = list(slot_tasks) if slot_tasks is not None else [i % len(self.tasks) for i in range(num_envs)]
         if len(slot_tasks) != num_envs:
@@ -228,7 +244,12 @@ class PegInHoleEnv(EnvBase):
             self.episode_seed[i] = seed
             erng = np.random.default_rng(seed)
             task = self.tasks[self.slot_task[i]]
-            fit = float(self.fit_sampler(erng)) if self.fit_sampler is not None else task.fit
+            if self.fit_sampler is not None:
+                fit = float(self.fit_sampler(erng))
+            elif self.subtask_fits == "interval":
+                fit = float(erng.uniform(*task.interval))
+            else:
+                fit = task.fit
             start = sample_misalignment(task, erng)
             if not np.isnan(self._queued_error[i, 0]):
                 start = self._queued_error[i].copy()

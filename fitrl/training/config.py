@@ -51,6 +51,7 @@ COLLECTION_MODES = ("sequential", "parallel")
 COLLECTION_BACKENDS = ("local", "ray")
 PARALLEL_TASKS = ("round_robin", "selector")
 DR_DISTRIBUTIONS = ("uniform", "batch")
+SUBTASK_FITS = ("fixed", "interval")  # = fitrl.envs.peg_env.SUBTASK_FITS (this module imports no env code)
 VISION_KINDS = ("analytic", "rendered", "ground_truth")
 #: Keys that may differ between a checkpoint and a resumed run (not part of the config hash).
 #: how the best actor is picked from the training evaluations (fitrl.training.trainer.selection_key)
@@ -199,6 +200,10 @@ def validate_config(cfg: DictConfig) -> DictConfig:
     if not rng[0] < rng[1]:
         raise ConfigError(f"fit.range_mm={list(rng)!r}: expected low < high")
     _choice("fit.dr_distribution", cfg.fit.dr_distribution, DR_DISTRIBUTIONS)
+    _choice("fit.subtask_fits", cfg.fit.subtask_fits, SUBTASK_FITS)
+    if cfg.algo == "dr" and cfg.fit.subtask_fits != "fixed":
+        raise ConfigError(f"fit.subtask_fits={cfg.fit.subtask_fits!r} draws fits inside each subtask; algo=dr draws "
+                          "them over the whole range (fit.dr_distribution): leave fit.subtask_fits=fixed")
     _num("fit.dr_sigma_mm", cfg.fit.dr_sigma_mm, 0.0, open_lo=True)
     names = task_names(cfg)
     tasks = list(cfg.tasks) if isinstance(cfg.tasks, (list, ListConfig)) else None

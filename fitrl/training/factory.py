@@ -124,7 +124,8 @@ def make_env(cfg: DictConfig, setup: TaskSetup, *, num_envs: int, seed: int,
                           config=SimConfig(episode=episode_config(cfg)),
                           vision=cfg.env.vision, variation=variation_config(cfg), frames=int(cfg.env.frames),
                           task_encoding=setup.task_encoding, slot_tasks=slot_tasks,
-                          fit_sampler=setup.fit_sampler, seed=seed, extra_transforms=list(extra_transforms))
+                          fit_sampler=setup.fit_sampler, seed=seed, extra_transforms=list(extra_transforms),
+                          subtask_fits=str(cfg.fit.subtask_fits))
 
 
 def net_kwargs(cfg: DictConfig) -> dict:

@@ -113,6 +113,7 @@ def make_agent_env(
     seed: int | None = None,
     extra_transforms: Sequence[Transform] = (),
     fused: bool = True,
+    subtask_fits: str = "fixed",
 ) -> TransformedEnv:
     """Build the full agent env (see module doc). ``task_encoding=False`` for STRL/DR/students.
 
@@ -121,11 +122,11 @@ def make_agent_env(
     controller's inverse (:class:`AgentCompose`); ``fused=False`` as the chain of TorchRL transforms
     (``DTypeCastTransform``, ``CatTensors``, ``ObservationNorm``, ``UnsqueezeTransform``, ``CatFrames``,
     :class:`~fitrl.transforms.TaskEncoding`). Both give the same keys, specs and values
-    (tests/test_agent_env_fast.py).
+    (tests/test_agent_env_fast.py). ``subtask_fits``: :class:`~fitrl.envs.peg_env.PegInHoleEnv`'s.
     """
     variation = variation or VariationConfig.none()
     base = PegInHoleEnv(tasks, num_envs=num_envs, config=config, slot_tasks=slot_tasks, fit_sampler=fit_sampler,
-                        variation=variation, seed=seed)
+                        variation=variation, seed=seed, subtask_fits=subtask_fits)
     cam = base.config.camera
     controller = controller or FVFCController(m_per_px=1e-3 / cam.scale_px_per_mm,
                                               peg_height=base.config.geometry.peg_height)
