@@ -18,7 +18,7 @@ fit:                   # METHOD.md §1 (mm)
   n_subtasks: 4        # Eq. 2
   dr_distribution: uniform  # dr: f drawn at every reset, uniform | batch (Eq. 1, truncated normal)
   dr_sigma_mm: 0.02    # Eq. 1 sigma for dr_distribution=batch
-  subtask_fits: fixed  # mtsac, sac, mdrl: fixed (each subtask one peg, its interval's midpoint: METHOD.md §1) | interval (a fresh f ~ U(subtask interval) at every reset)
+  subtask_fits: fixed  # mtsac, sac, mdrl: fixed (each subtask one peg, its interval's midpoint: METHOD.md §1) | interval (a fresh f ~ U(subtask interval) at every reset; on 5 seeds: fit sweep and G6 up, G7 down, benchmarks/results/seeds_default_interval.json)
 
 env:
   vision: analytic     # analytic | rendered | ground_truth
