@@ -67,7 +67,7 @@ def summarise(env: dict, learner: dict) -> tuple[dict, dict]:
                           ("fitrl_agent_vs_mujoco_batch", "fitrl_agent_vs_batch"),
                           ("fitrl_vs_parallel_env", "fitrl_vs_parallel_env"),
                           ("output_floor_vs_mujoco_batch", "output_floor_vs_batch")):  # the agent env's ceiling
-            ratios[f"{key}_N{n}"] = row.get(f"ratio_{name}")
+            ratios[f"{key}_N{n}"] = row[f"ratio_{name}"]
             if name in row["ratios"]:
                 spreads[f"{key}_N{n}"] = _spread(row["ratios"][name])
     # > 1: MTSAC + PCGrad does more updates per second than TorchRL's SACLoss on the same nets/batch

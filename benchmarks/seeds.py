@@ -172,11 +172,8 @@ def _py(*args: str) -> tuple[str, ...]:
 
 def dr_training(config: str, overrides: list[str], seed: int) -> list[str]:
     """``fitrl train`` overrides of seed ``seed``'s DR run: exactly what ``fitrl run`` gives DR
-    (``baselines.dr`` of ``configs/run/default.yaml``, MTRL's env-step budget). A ``fit.subtask_fits``
-    override is the teachers' alone: DR draws its fits over the whole range."""
+    (``baselines.dr`` of ``configs/run/default.yaml``, MTRL's env-step budget; fixed subtask fits)."""
     from fitrl.cli.run import load_run_config, training_runs
-
-    overrides = [o for o in overrides if not o.replace(" ", "").startswith("fit.subtask_fits=")]
 
     cfg = load_run_config("default", [f"seed={seed}", f"train.config={config}", f"train.overrides={list(overrides)!r}",
                                       "baselines.dr.enabled=true"])

@@ -85,6 +85,16 @@ def test_dr_gets_the_mtrl_config_budget_before_mtrl_runs():
     assert "total_steps=777" in runs["dr"]
 
 
+def test_subtask_fits_of_the_teachers_stay_off_dr():
+    """``fit.subtask_fits=interval`` in ``train.overrides`` reaches MTRL and MDRL, not DR (whole-range fits):
+    the run config validates."""
+    cfg = load_run_config("quick", ["train.overrides=[fit.subtask_fits=interval]", "baselines.dr.enabled=true"])
+    validate_run_config(cfg)
+    runs = training_runs(cfg)
+    assert load_config(cfg.train.config, runs["mtrl"]).fit.subtask_fits == "interval"
+    assert load_config(cfg.train.config, runs["dr"]).fit.subtask_fits == "fixed"
+
+
 @pytest.mark.parametrize("bad", [0, -2, "two", 1.5])
 def test_jobs_below_one_is_a_config_error(bad):
     with pytest.raises(ConfigError, match=f"jobs={bad!r}: expected an integer >= 1"):

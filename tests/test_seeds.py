@@ -88,9 +88,11 @@ def test_dr_runs_get_exactly_the_training_fitrl_run_gives_dr():
 
     assert seeds.dr_training("default", [], 3) == training_runs(load_run_config("default", ["seed=3"]))["dr"]
     assert seeds.dr_training("default", ["utd=0.5"], 1)[0] == "utd=0.5"
-    # the teachers' subtask fits are not DR's (it draws over the whole range): left out of DR's run
-    with_fits = seeds.dr_training("default", ["utd=0.5", "fit.subtask_fits=interval"], 1)
-    assert with_fits == seeds.dr_training("default", ["utd=0.5"], 1)
+    # the teachers' subtask fits are not DR's (it draws over the whole range): a valid DR run
+    from fitrl.training.config import load_config, validate_config
+
+    dr = validate_config(load_config("default", seeds.dr_training("default", ["fit.subtask_fits=interval"], 1)))
+    assert dr.algo == "dr" and dr.fit.subtask_fits == "fixed"
 
 
 def test_an_evaluation_is_reused_only_with_the_same_settings_and_actor(tmp_path):

@@ -55,7 +55,10 @@ def test_bad_settings_are_refused_naming_the_value():
 
 
 def test_config_key_is_validated_and_refused_for_dr():
-    from fitrl.training.config import ConfigError, load_config, validate_config
+    from fitrl.envs.peg_env import SUBTASK_FITS
+    from fitrl.training.config import SUBTASK_FITS as CONFIG_CHOICES, ConfigError, load_config, validate_config
+
+    assert CONFIG_CHOICES == SUBTASK_FITS  # the config module keeps its own copy (it imports no env code)
 
     validate_config(load_config("tiny", ["fit.subtask_fits=interval"]))
     with pytest.raises(ConfigError, match="fit.subtask_fits"):

@@ -132,14 +132,15 @@ def training_runs(cfg: DictConfig, mtrl_steps: int | None = None) -> dict[str, l
     """Every training run of the pipeline: folder name -> ``fitrl train`` overrides (over ``train.config``).
 
     ``mtrl`` first; DR gets MTRL's env-step budget (``mtrl_steps``; by default :func:`mtrl_budget`, so
-    the baselines need not wait for MTRL).
+    the baselines need not wait for MTRL) and ``fit.subtask_fits=fixed``: a ``train.overrides`` choice of
+    subtask fits is the subtask runs' alone, DR draws its fits over the whole range.
     """
     base = list(cfg.train.overrides) + [f"seed={cfg.seed}"]
     runs = {"mtrl": base}
     b = cfg.baselines
     same = [f"total_steps={mtrl_budget(cfg) if mtrl_steps is None else mtrl_steps}"]
     if b.dr.enabled:
-        runs["dr"] = base + ["algo=dr"] + same + list(b.dr.overrides)
+        runs["dr"] = base + ["algo=dr", "fit.subtask_fits=fixed"] + same + list(b.dr.overrides)
     if b.mdrl.enabled:
         for t in b.mdrl.tasks:
             runs[f"mdrl-{t}"] = base + ["algo=mdrl", f"task={t}"] + list(b.mdrl.overrides)
