@@ -24,7 +24,8 @@ def test_the_key_reaches_the_env_and_the_actor_meta():
     assert env.base_env.config.episode.success_depth == pytest.approx(1.5e-3)
     assert env.base_env.config.episode.start_gap == pytest.approx(0.3e-3)
     meta = actor_meta(cfg, setup, (5, 4), 10)
-    assert meta["env"]["episode"] == {"success_depth_mm": 1.5, "start_gap_mm": 0.3}
+    assert meta["env"]["episode"] == {"success_depth_mm": 1.5, "start_gap_mm": 0.3,
+                                      "axial_reward_exempt": "interference"}
     sim = sim_config_from_meta(meta)  # what evaluation, DAgger and the student's env are built from
     assert (sim.episode.success_depth, sim.episode.start_gap) == pytest.approx((1.5e-3, 0.3e-3))
     assert sim_config_from_meta({"env": {}}).episode == EpisodeConfig()  # a meta without the key: defaults

@@ -151,6 +151,8 @@ class CameraConfig:
 
 #: Largest success depth / start gap / rim depth an episode may be given (m): beyond the 5 mm peg.
 MAX_EPISODE_DEPTH = 10e-3
+#: ``EpisodeConfig.axial_reward_exempt``: where r_FM (Eq. 15) leaves F_z out for interference fits
+AXIAL_REWARD_EXEMPT = ("interference", "past_rim")
 
 
 @dataclass(frozen=True)
@@ -181,6 +183,10 @@ class EpisodeConfig:
     # top face's thickness (GeometryConfig.top_face_thickness, 20 µm)
     rim_depth: float = 0.02e-3
     force_filter_window: int = 3  # control steps the failure limit's mean filter spans (F'_S, Eq. 4)
+    # where Eq. 15's r_FM leaves F_z out (AXIAL_REWARD_EXEMPT, fitrl.envs.limits.axial_reward_exempt):
+    # "interference" (every step of an interference fit, METHOD.md §2) | "past_rim" (an interference peg
+    # only once the axial failure bound stops applying to it, the rule of fitrl.envs.limits)
+    axial_reward_exempt: str = "interference"
     k_insert_per_mm: float = 2.0  # k_i
     k_force: float = 0.2  # k_F (1/N)
     k_moment: float = 2.0  # k_M (1/Nm)
@@ -203,23 +209,32 @@ class EpisodeConfig:
         if not self.rim_depth < self.success_depth:
             raise ValueError(f"rim_depth={self.rim_depth!r} m: expected < success_depth={self.success_depth!r} m "
                              "(the peg is at the rim only before it is inserted)")
+        if self.axial_reward_exempt not in AXIAL_REWARD_EXEMPT:
+            raise ValueError(f"axial_reward_exempt={self.axial_reward_exempt!r}: expected one of "
+                             f"{', '.join(AXIAL_REWARD_EXEMPT)}")
         if isinstance(self.force_filter_window, bool) or not isinstance(self.force_filter_window, (int, np.integer)) \
                 or not 1 <= self.force_filter_window <= 50:
             raise ValueError(f"force_filter_window={self.force_filter_window!r}: expected an integer in [1, 50] steps")
 
     @classmethod
     def from_mm(cls, **kw) -> EpisodeConfig:
-        """The defaults with ``success_depth_mm``, ``start_gap_mm``, ``rim_depth_mm`` given in mm (YAML's unit).
+        """The defaults with ``success_depth_mm``, ``start_gap_mm``, ``rim_depth_mm`` given in mm (YAML's unit)
+        and ``axial_reward_exempt`` as is.
 
         >>> EpisodeConfig.from_mm(success_depth_mm=4.0).success_depth
         0.004
+        >>> EpisodeConfig.from_mm(axial_reward_exempt="past_rim").axial_reward_exempt
+        'past_rim'
         """
-        allowed = ("success_depth_mm", "start_gap_mm", "rim_depth_mm")
+        allowed = ("success_depth_mm", "start_gap_mm", "rim_depth_mm", "axial_reward_exempt")
         bad = sorted(set(kw) - set(allowed))
         if bad:
             raise ValueError(f"EpisodeConfig.from_mm: unknown key(s) {bad}; allowed: {', '.join(allowed)}")
         si = {}
         for k, v in kw.items():
+            if k == "axial_reward_exempt":
+                si[k] = v
+                continue
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise ValueError(f"{k}={v!r}: expected a number of mm")
             si[k[:-3]] = float(v) / 1e3  # / 1e3, not * 1e-3: 3.6 mm gives exactly 3.6e-3 m

@@ -95,6 +95,30 @@ def axial_limit_applies(edge_depth: np.ndarray, fit: np.ndarray, rim_depth: floa
     return (np.asarray(fit) >= 0.0) | (np.asarray(edge_depth) < rim_depth)
 
 
+def axial_reward_exempt(edge_depth: np.ndarray, fit: np.ndarray, rim_depth: float,
+                        rule: str = "interference") -> np.ndarray:
+    """Where Eq. 15's r_FM leaves F_z out of ‖F_P‖ (bool ``[N]``).
+
+    ``rule`` (``EpisodeConfig.axial_reward_exempt``): ``"interference"`` (METHOD.md §2: every step of an
+    interference fit, f < 0) or ``"past_rim"``: an interference fit only where :func:`axial_limit_applies`
+    exempts F_z from the failure bound, so a peg pressed on the rim pays for its push as a clearance peg
+    does. The paper's reason for the exemption, "a large axial force is inherent and unavoidable" in an
+    interference fit, holds once the squeeze has begun; at the rim F_z is how hard the robot presses.
+
+    >>> edge, fit = np.array([0.0, 1e-3, 1e-3]), np.array([-3e-5, -3e-5, 2e-5])
+    >>> axial_reward_exempt(edge, fit, 2e-5).tolist()
+    [True, True, False]
+    >>> axial_reward_exempt(edge, fit, 2e-5, "past_rim").tolist()
+    [False, True, False]
+    """
+    interference = np.asarray(fit) < 0.0
+    if rule == "interference":
+        return interference
+    if rule == "past_rim":
+        return interference & ~axial_limit_applies(edge_depth, fit, rim_depth)
+    raise ValueError(f"rule={rule!r}: expected one of interference, past_rim")
+
+
 def over_force_limit(wrench: np.ndarray, limit: Sequence[float], edge_depth: np.ndarray, fit: np.ndarray,
                      rim_depth: float) -> np.ndarray:
     """Bool ``[N]``: some |component| of ``wrench`` ``[N, 6]`` exceeds ``limit`` under the rule of this module."""

@@ -364,8 +364,9 @@ def variation_config(cfg: DictConfig):
     return variation_from_name(cfg.env.variation, over)
 
 
-def episode_mm(cfg: DictConfig) -> dict[str, float]:
-    """``env.episode`` as plain ``{"success_depth_mm": …, "start_gap_mm": …}`` (what actor meta stores)."""
+def episode_mm(cfg: DictConfig) -> dict[str, float | str]:
+    """``env.episode`` as plain ``{"success_depth_mm": …, "start_gap_mm": …, "axial_reward_exempt": …}`` (what
+    actor meta stores; lengths in mm)."""
     return {k: float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) else v
             for k, v in to_container(cfg.env.episode).items()}
 
