@@ -16,7 +16,6 @@ then 0 inside, reaches 100 % on every subtask). Prints one JSON object and write
 from __future__ import annotations
 
 import argparse
-import json  # noqa: F401  (kept: the rollout loop is edited concurrently)
 import re
 from pathlib import Path
 
