@@ -28,7 +28,7 @@ env:
   episode:             # episode geometry (docs/episode_geometry.md; fitrl.envs.config.EpisodeConfig), mm
     success_depth_mm: 3.6  # H: success once the peg bottom is this deep below the hole mouth (reconstructed from Tables 4-5)
     start_gap_mm: 0.2      # peg bottom above the hole mouth at reset
-    axial_reward_exempt: interference  # where Eq. 15's r_FM leaves F_z out: interference (every step of an interference fit, METHOD.md 2) | past_rim (only once the axial failure bound is lifted, past the rim: fitrl.envs.limits)
+    axial_reward_exempt: interference  # where Eq. 15's r_FM leaves F_z out: interference (every step of an interference fit, METHOD.md 2) | past_rim (only once the axial failure bound is lifted, past the rim: fitrl.envs.limits; with fit.subtask_fits=interval on 5 seeds: G7 up, G6 and the -0.04 mm sweep point down, benchmarks/results/seeds_default_interval_past_rim.json)
 
 controller:            # Eq. 14 (fitrl.transforms.controller)
   k_hat: null          # 10 gains; null: DEFAULT_K_HAT (FVFC-CP). mdrl uses k_hat[:6] and k_V = 0
