@@ -165,6 +165,12 @@ class ForceLimitCheck:
         self._k = (self._k + 1) % self.window
         return self._history.mean(axis=1)
 
-    def __call__(self, wrench_c: np.ndarray, pose: np.ndarray, fit: np.ndarray, steps: np.ndarray) -> np.ndarray:
-        edge = section_depth(pose, self.radius, self.edge_break)
+    def section_depth(self, pose: np.ndarray) -> np.ndarray:
+        """:func:`section_depth` of this peg (m, ``[N]``)."""
+        return section_depth(pose, self.radius, self.edge_break)
+
+    def __call__(self, wrench_c: np.ndarray, pose: np.ndarray, fit: np.ndarray, steps: np.ndarray,
+                 edge_depth: np.ndarray | None = None) -> np.ndarray:
+        """``edge_depth``: :meth:`section_depth` of ``pose``, if the caller has it already."""
+        edge = self.section_depth(pose) if edge_depth is None else edge_depth
         return over_force_limit(self.filtered(wrench_c, steps), self.limit, edge, fit, self.rim_depth)

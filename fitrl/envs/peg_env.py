@@ -31,8 +31,8 @@ key                            shape   meaning
 Reward (Eq. 15): k_i·progress(mm) − k_F‖F_P‖ − k_M‖M_P‖ − k_stp + (k_s on success | k_f on
 failure | ``timeout_reward`` = k_f on a timeout), with F_z left out of ‖F_P‖ for interference fits
 (f < 0); with ``EpisodeConfig.axial_reward_exempt="past_rim"`` only while the axial failure bound is
-lifted, past the rim (:func:`fitrl.envs.limits.axial_reward_exempt`). F_P, M_P come from the measured compensated wrench moved to O_P (Eq. 5). Success: true
-depth ≥ H. Failure: |F'_S| over the force limits or |V_P| over the vision limits (ground truth, at
+lifted, past the rim (:func:`fitrl.envs.limits.axial_reward_exempt`). F_P, M_P come from the measured
+compensated wrench moved to O_P (Eq. 5). Success: true depth ≥ H. Failure: |F'_S| over the force limits or |V_P| over the vision limits (ground truth, at
 the camera scale). Truncation: T_max steps (paid k_f: METHOD.md §2 counts it as a failure).
 
 Example:
@@ -57,7 +57,7 @@ from torchrl.envs import EnvBase
 from fitrl.envs.batch_sim import BatchSim
 from fitrl.envs.config import SimConfig
 from fitrl.envs.kinematics import rot_xyz
-from fitrl.envs.limits import ForceLimitCheck, axial_reward_exempt, section_depth
+from fitrl.envs.limits import ForceLimitCheck, axial_reward_exempt
 from fitrl.envs.tasks import Task, sample_misalignment
 from fitrl.envs.variation import EpisodeVariation, VariationConfig, sample_variation
 from fitrl.envs.wrench import gravity_compensate, insertion_point_lever, wrench_at_insertion_point
@@ -306,12 +306,13 @@ class PegInHoleEnv(EnvBase):
         vis = self._vision_gt(pose)
         # Table 2's F'_S,max on the mean-filtered F'_S, F_z exempt for an interference peg past the rim
         # (the rule and its evidence: fitrl.envs.limits)
-        over_f = self._force_check(wrench_c, pose, self.sim.slot_fit, self.steps)
+        edge = self._force_check.section_depth(pose)
+        over_f = self._force_check(wrench_c, pose, self.sim.slot_fit, self.steps, edge)
         over_v = np.any(np.abs(vis) > self._vision_limit, axis=1)
         failure = ~success & ~fault & (over_f | over_v)
         truncated = ~success & ~failure & ~fault & (self.steps >= ep.max_steps)
         code = np.where(fault, 4, np.where(failure & over_f, 1, np.where(failure, 2, np.where(truncated, 3, 0))))
-        reward = self._reward(depth, wrench_c, success, failure, truncated, pose)
+        reward = self._reward(depth, wrench_c, success, failure, truncated, edge)
         reward[fault] = 0.0
         self.prev_depth[:] = np.where(fault, self.prev_depth, depth)
         out = self._observe(success, failure, fault, code, truncated, raw, wrench_c, pose, vis)
@@ -368,16 +369,12 @@ class PegInHoleEnv(EnvBase):
         """Depth the robot infers from its flange height (zero pose: peg bottom at the mouth)."""
         return -self.cmd[:, 2]
 
-    def _reward(self, depth, wrench_c, success, failure, timeout, pose) -> np.ndarray:
+    def _reward(self, depth, wrench_c, success, failure, timeout, edge_depth) -> np.ndarray:
+        """Eq. 15; ``edge_depth``: the peg section's depth below the mouth (the force check's)."""
         ep, g = self.config.episode, self.config.geometry
         lever = insertion_point_lever(self.config.cup.sensor_lever, self.depth_estimate(), g.peg_height)
         wp = wrench_at_insertion_point(wrench_c, lever)
-        if ep.axial_reward_exempt == "interference":
-            exempt = self.sim.slot_fit < 0
-        else:
-            chk = self._force_check
-            exempt = axial_reward_exempt(section_depth(pose, chk.radius, chk.edge_break), self.sim.slot_fit,
-                                         chk.rim_depth, ep.axial_reward_exempt)
+        exempt = axial_reward_exempt(edge_depth, self.sim.slot_fit, ep.rim_depth, ep.axial_reward_exempt)
         fz = np.where(exempt, 0.0, wp[:, 2])
         fnorm = np.sqrt(wp[:, 0] ** 2 + wp[:, 1] ** 2 + fz**2)
         mnorm = np.linalg.norm(wp[:, 3:6], axis=1)
