@@ -8,17 +8,19 @@ gain schedule inside ``controller.residual_fraction`` can reach, i.e. whether th
 in the action space at all. ``--depth observed`` switches on the robot's own depth estimate
 (``("robot", "depth_est")``, from the flange height, in s̄_t) instead, over a range of switch depths:
 whether the schedule is reachable from what the policy sees (the estimate includes the cup's
-compression, so the switch lies deeper). Prints JSON::
+compression, so the switch lies deeper). ``--tasks groups`` (or a comma list such as ``G6,G7``) runs the
+same schedules on Table 6's groups instead of T1–T4: whether one schedule of the robot's own signals
+serves the group beyond the trained range (G6) and the hole without chamfer (G7) together. Prints JSON::
 
     {"variation", "trials", "seed", "depth", "settings": [{"residual_fraction", "k_Fz_entry",
      "k_Fz_inside", "switch_mm", "per_task": {T: {"success", "failures": {name: count}, "mean_steps"}},
      "worst_task_success"}], "seconds"}
 
 Written with its ``provenance`` to ``benchmarks/results/oracle_schedule.json`` (``--depth observed``:
-``oracle_schedule_observed.json``; a variation other than realistic adds ``_<variation>``;
+``oracle_schedule_observed.json``; groups add ``_groups`` (a list: ``_G6-G7``), a variation other than realistic ``_<variation>``;
 ``--result PATH``, ``-``: no file).
 
-Usage: python benchmarks/oracle_schedule.py --trials 50 [--depth observed]
+Usage: python benchmarks/oracle_schedule.py --trials 50 [--depth observed] [--tasks groups]
 """
 
 from __future__ import annotations
@@ -32,6 +34,7 @@ import torch
 
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
+from fitrl.envs.tasks import Task, batch_groups
 from fitrl.envs.peg_env import FAILURE_CODES
 from fitrl.collectors.rollout import episode_seed, run_episodes
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
@@ -97,6 +100,22 @@ def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: 
             "per_task": per_task, "worst_task_success": min(v["success"] for v in per_task.values())}
 
 
+def select_tasks(spec: str) -> list[Task]:
+    """``subtasks`` (T1–T4 of the default fit range), ``groups`` (G1–G8 of Table 6) or a comma list of
+    their names, e.g. ``G6,G7``."""
+    pool = {t.name: t for t in decompose_fit_range(FitRange()) + batch_groups()}
+    if spec == "subtasks":
+        return decompose_fit_range(FitRange())
+    if spec == "groups":
+        return batch_groups()
+    names = [n.strip() for n in spec.split(",") if n.strip()]
+    unknown = [n for n in names if n not in pool]
+    if not names or unknown:
+        raise SystemExit(f"oracle_schedule.py: --tasks={spec!r}: unknown {unknown or 'empty list'}; allowed: "
+                         f"subtasks, groups or a comma list of {', '.join(pool)}")
+    return [pool[n] for n in names]
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--trials", type=int, default=50)
@@ -104,21 +123,24 @@ def main() -> None:
     p.add_argument("--variation", default="realistic")
     p.add_argument("--depth", choices=sorted(DEPTH_KEYS), default="true",
                    help="switch on the true depth (privileged) or on the robot's estimate (observed)")
+    p.add_argument("--tasks", default="subtasks",
+                   help="subtasks (T1-T4), groups (G1-G8 of Table 6) or a comma list of names, e.g. G6,G7")
     p.add_argument("--result", default=None, help="where the JSON goes (default benchmarks/results/"
-                   "oracle_schedule[_observed][_<variation> unless realistic].json; '-': print only)")
+                   "oracle_schedule[_observed][_groups][_<variation> unless realistic].json; '-': print only)")
     args = p.parse_args()
     torch.set_num_threads(1)
     t0 = time.time()
-    tasks = decompose_fit_range(FitRange())
+    tasks = select_tasks(args.tasks)
     var = VariationConfig.from_name(args.variation)
     settings = SETTINGS if args.depth == "true" else OBSERVED_SETTINGS
     rows = [run_setting(tasks, *s, trials=args.trials, seed=args.seed, variation=var, depth_key=DEPTH_KEYS[args.depth])
             for s in settings]
-    tag = ("" if args.depth == "true" else f"_{args.depth}") + \
+    tag = ("" if args.depth == "true" else f"_{args.depth}") + {"subtasks": "", "groups": "_groups"}.get(
+        args.tasks, "_" + "-".join(t.name for t in tasks)) + \
         ("" if args.variation == "realistic" else f"_{args.variation}")
     result = args.result or RESULTS / f"oracle_schedule{tag}.json"
     write_and_print(result, {"variation": args.variation, "trials": args.trials, "seed": args.seed,
-                             "depth": args.depth, "settings": rows,
+                             "depth": args.depth, "tasks": [t.name for t in tasks], "settings": rows,
                              "seconds": round(time.time() - t0, 1)}, indent=1)
 
 
