@@ -36,7 +36,7 @@ from fitrl.transforms.agent_env import make_agent_env
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
 from fitrl.envs.tasks import Task, batch_groups
 from fitrl.envs.peg_env import FAILURE_CODES
-from fitrl.collectors.rollout import episode_seed, run_episodes
+from fitrl.collectors.rollout import evaluate_tasks
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
 from fitrl.common.provenance import write_and_print
 
@@ -72,24 +72,28 @@ def action_for(k_fz: float, fraction: float) -> float:
 
 def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: float, trials: int, seed: int,
                 variation: VariationConfig, depth_key=DEPTH_KEYS["true"]) -> dict:
-    jobs = [(j, k) for j in range(len(tasks)) for k in range(trials)]
-    env = make_agent_env(tasks, len(jobs), controller=FVFCController(residual_fraction=fraction), vision="analytic",
-                         variation=variation, slot_tasks=[j for j, _ in jobs], seed=seed)
     a_entry, a_inside = action_for(entry, fraction), action_for(inside, fraction)
-    adim = env.action_spec.shape[-1]
 
-    def policy(td):
-        depth = td[depth_key].reshape(-1)
-        a = torch.zeros(depth.shape[0], adim)
-        a[:, KFZ] = torch.where(depth < switch_mm * 1e-3, a_entry, a_inside)
-        td.set("action", a)
-        return td
+    def make_env(ts, n, slot_tasks):
+        return make_agent_env(ts, n, controller=FVFCController(residual_fraction=fraction), vision="analytic",
+                              variation=variation, slot_tasks=slot_tasks, seed=seed)
 
-    recs = run_episodes(env, policy, [episode_seed(seed, j, k) for j, k in jobs], [j for j, _ in jobs], tasks,
-                        [k for _, k in jobs])
+    def policy_for(env):
+        adim = env.action_spec.shape[-1]
+
+        def policy(td):
+            depth = td[depth_key].reshape(-1)
+            a = torch.zeros(depth.shape[0], adim)
+            a[:, KFZ] = torch.where(depth < switch_mm * 1e-3, a_entry, a_inside)
+            td.set("action", a)
+            return td
+        return policy
+
+    # one batch per geometry variant (G7's hole, G8's peg), every trial of a variant at once
+    _, recs = evaluate_tasks(make_env, policy_for, "oracle", tasks, trials, seed, max_envs=len(tasks) * trials)
     per_task = {}
-    for j, t in enumerate(tasks):
-        rs = [r for r, (jj, _) in zip(recs, jobs) if jj == j]
+    for t in tasks:
+        rs = [r for r in recs if r.task == t.name]
         fails: dict[str, int] = {}
         for r in rs:
             if not r.success:
