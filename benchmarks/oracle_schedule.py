@@ -17,7 +17,7 @@ serves the group beyond the trained range (G6) and the hole without chamfer (G7)
      "worst_task_success"}], "seconds"}
 
 Written with its ``provenance`` to ``benchmarks/results/oracle_schedule.json`` (``--depth observed``:
-``oracle_schedule_observed.json``; groups add ``_groups`` (a list: ``_G6-G7``), a variation other than realistic ``_<variation>``;
+``oracle_schedule_observed.json``; groups add ``_groups`` (a list: ``_G6-G7``; ``--switch-mm 0.8``: ``_switch0.8``), a variation other than realistic ``_<variation>``;
 ``--result PATH``, ``-``: no file).
 
 Usage: python benchmarks/oracle_schedule.py --trials 50 [--depth observed] [--tasks groups]
@@ -34,7 +34,7 @@ import torch
 
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
-from fitrl.envs.tasks import Task, batch_groups
+from fitrl.envs.tasks import Task, batch_groups, fit_sweep
 from fitrl.envs.peg_env import FAILURE_CODES
 from fitrl.collectors.rollout import evaluate_tasks
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
@@ -105,19 +105,21 @@ def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: 
 
 
 def select_tasks(spec: str) -> list[Task]:
-    """``subtasks`` (T1–T4 of the default fit range), ``groups`` (G1–G8 of Table 6) or a comma list of
-    their names, e.g. ``G6,G7``."""
-    pool = {t.name: t for t in decompose_fit_range(FitRange()) + batch_groups()}
-    if spec == "subtasks":
-        return decompose_fit_range(FitRange())
-    if spec == "groups":
-        return batch_groups()
-    names = [n.strip() for n in spec.split(",") if n.strip()]
-    unknown = [n for n in names if n not in pool]
-    if not names or unknown:
-        raise SystemExit(f"oracle_schedule.py: --tasks={spec!r}: unknown {unknown or 'empty list'}; allowed: "
-                         f"subtasks, groups or a comma list of {', '.join(pool)}")
-    return [pool[n] for n in names]
+    """A comma list of task sets and names: ``subtasks`` (T1–T4 of the default fit range), ``groups``
+    (G1–G8 of Table 6), ``sweep`` (9 fits over the trained range, as ``benchmarks/seeds.py
+    --sweep-points 9``) or single names such as ``G6``; e.g. ``subtasks,groups,sweep`` or ``G6,G7``."""
+    fr = FitRange()
+    sets = {"subtasks": decompose_fit_range(fr), "groups": batch_groups(), "sweep": fit_sweep(fr.low, fr.high, 9)}
+    pool = {t.name: t for ts in sets.values() for t in ts}
+    out: list[Task] = []
+    for item in (n.strip() for n in spec.split(",") if n.strip()):
+        if item not in sets and item not in pool:
+            raise SystemExit(f"oracle_schedule.py: --tasks={spec!r}: unknown {item!r}; allowed: "
+                             f"{', '.join(sets)} or names {', '.join(pool)}")
+        out += [t for t in sets.get(item, [pool.get(item)]) if t.name not in {o.name for o in out}]
+    if not out:
+        raise SystemExit(f"oracle_schedule.py: --tasks={spec!r}: no task")
+    return out
 
 
 def main() -> None:
@@ -128,7 +130,10 @@ def main() -> None:
     p.add_argument("--depth", choices=sorted(DEPTH_KEYS), default="true",
                    help="switch on the true depth (privileged) or on the robot's estimate (observed)")
     p.add_argument("--tasks", default="subtasks",
-                   help="subtasks (T1-T4), groups (G1-G8 of Table 6) or a comma list of names, e.g. G6,G7")
+                   help="comma list of subtasks (T1-T4), groups (G1-G8 of Table 6), sweep (9 fits over the trained "
+                        "range) and task names, e.g. G6,G7")
+    p.add_argument("--switch-mm", default=None,
+                   help="with --depth observed: comma list of switch depths (mm) instead of the default seven")
     p.add_argument("--result", default=None, help="where the JSON goes (default benchmarks/results/"
                    "oracle_schedule[_observed][_groups][_<variation> unless realistic].json; '-': print only)")
     args = p.parse_args()
@@ -137,11 +142,22 @@ def main() -> None:
     tasks = select_tasks(args.tasks)
     var = VariationConfig.from_name(args.variation)
     settings = SETTINGS if args.depth == "true" else OBSERVED_SETTINGS
+    if args.switch_mm is not None:
+        if args.depth != "observed":
+            raise SystemExit("oracle_schedule.py: --switch-mm sets the observed-depth schedule: give --depth observed")
+        try:
+            depths = [float(d) for d in args.switch_mm.split(",") if d.strip()]
+        except ValueError:
+            raise SystemExit(f"oracle_schedule.py: --switch-mm={args.switch_mm!r}: expected comma-separated numbers")
+        if not depths or not all(0.0 < d <= 3.6 for d in depths):
+            raise SystemExit(f"oracle_schedule.py: --switch-mm={args.switch_mm!r}: each depth in (0, 3.6] mm")
+        settings = [(0.4, 1.2e-5, 0.0, d) for d in depths]
     rows = [run_setting(tasks, *s, trials=args.trials, seed=args.seed, variation=var, depth_key=DEPTH_KEYS[args.depth])
             for s in settings]
-    tag = ("" if args.depth == "true" else f"_{args.depth}") + {"subtasks": "", "groups": "_groups"}.get(
-        args.tasks, "_" + "-".join(t.name for t in tasks)) + \
-        ("" if args.variation == "realistic" else f"_{args.variation}")
+    tag = "".join(["" if args.depth == "true" else f"_{args.depth}",
+                   {"subtasks": "", "groups": "_groups"}.get(args.tasks, "_" + args.tasks.replace(",", "-")),
+                   "" if args.switch_mm is None else "_switch" + args.switch_mm.replace(",", "-"),
+                   "" if args.variation == "realistic" else f"_{args.variation}"])
     result = args.result or RESULTS / f"oracle_schedule{tag}.json"
     write_and_print(result, {"variation": args.variation, "trials": args.trials, "seed": args.seed,
                              "depth": args.depth, "tasks": [t.name for t in tasks], "settings": rows,
