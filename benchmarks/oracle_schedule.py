@@ -122,7 +122,7 @@ def select_tasks(spec: str) -> list[Task]:
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--trials", type=int, default=50)
     p.add_argument("--seed", type=int, default=9)
@@ -136,7 +136,7 @@ def main() -> None:
                    help="with --depth observed: comma list of switch depths (mm) instead of the default seven")
     p.add_argument("--result", default=None, help="where the JSON goes (default benchmarks/results/"
                    "oracle_schedule[_observed][_groups][_<variation> unless realistic].json; '-': print only)")
-    args = p.parse_args()
+    args = p.parse_args(argv)
     torch.set_num_threads(1)
     t0 = time.time()
     tasks = select_tasks(args.tasks)
@@ -149,8 +149,10 @@ def main() -> None:
             depths = [float(d) for d in args.switch_mm.split(",") if d.strip()]
         except ValueError:
             raise SystemExit(f"oracle_schedule.py: --switch-mm={args.switch_mm!r}: expected comma-separated numbers")
-        if not depths or not all(0.0 < d <= 3.6 for d in depths):
-            raise SystemExit(f"oracle_schedule.py: --switch-mm={args.switch_mm!r}: each depth in (0, 3.6] mm")
+        bad = [d for d in depths if not 0.0 < d <= 3.6]
+        if not depths or bad:
+            raise SystemExit(f"oracle_schedule.py: --switch-mm={args.switch_mm!r}: {bad or 'no depth'} outside "
+                             "(0, 3.6] mm (the success depth)")
         settings = [(0.4, 1.2e-5, 0.0, d) for d in depths]
     rows = [run_setting(tasks, *s, trials=args.trials, seed=args.seed, variation=var, depth_key=DEPTH_KEYS[args.depth])
             for s in settings]
