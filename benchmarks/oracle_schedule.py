@@ -17,8 +17,8 @@ serves the group beyond the trained range (G6) and the hole without chamfer (G7)
      "worst_task_success"}], "seconds"}
 
 Written with its ``provenance`` to ``benchmarks/results/oracle_schedule.json`` (``--depth observed``:
-``oracle_schedule_observed.json``; groups add ``_groups`` (a list: ``_G6-G7``; ``--switch-mm 0.8``: ``_switch0.8``), a variation other than realistic ``_<variation>``;
-``--result PATH``, ``-``: no file).
+``oracle_schedule_observed.json``; groups add ``_groups``, a list ``_G6-G7``, ``--switch-mm 0.8``
+``_switch0.8``, a variation other than realistic ``_<variation>``; ``--result PATH``, ``-``: no file).
 
 Usage: python benchmarks/oracle_schedule.py --trials 50 [--depth observed] [--tasks groups]
 """
@@ -34,6 +34,7 @@ import torch
 
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
+from fitrl.envs.config import EpisodeConfig
 from fitrl.envs.tasks import Task, batch_groups, fit_sweep
 from fitrl.envs.peg_env import FAILURE_CODES
 from fitrl.collectors.rollout import evaluate_tasks
@@ -56,7 +57,12 @@ SETTINGS = [
     (0.4, 0.0, 0.0, 0.2),
 ]
 #: --depth observed: the bang-bang schedule over switch depths of the robot's estimate (mm)
-OBSERVED_SETTINGS = [(0.4, 1.2e-5, 0.0, d) for d in (0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.5)]
+def bang_bang(switch_mm: float) -> tuple[float, float, float, float]:
+    """The observed-depth setting: the full residual range, k_F,z soft (1.2e-5) until ``switch_mm``, then 0."""
+    return (0.4, 1.2e-5, 0.0, switch_mm)
+
+
+OBSERVED_SETTINGS = [bang_bang(d) for d in (0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.5)]
 DEPTH_KEYS = {"true": ("privileged", "depth"), "observed": ("robot", "depth_est")}
 
 
@@ -111,15 +117,16 @@ def select_tasks(spec: str) -> list[Task]:
     fr = FitRange()
     sets = {"subtasks": decompose_fit_range(fr), "groups": batch_groups(), "sweep": fit_sweep(fr.low, fr.high, 9)}
     pool = {t.name: t for ts in sets.values() for t in ts}
-    out: list[Task] = []
+    out: dict[str, Task] = {}  # in order of first mention, each task once
     for item in (n.strip() for n in spec.split(",") if n.strip()):
         if item not in sets and item not in pool:
             raise SystemExit(f"oracle_schedule.py: --tasks={spec!r}: unknown {item!r}; allowed: "
                              f"{', '.join(sets)} or names {', '.join(pool)}")
-        out += [t for t in sets.get(item, [pool.get(item)]) if t.name not in {o.name for o in out}]
+        for t in sets.get(item, [pool.get(item)]):
+            out.setdefault(t.name, t)
     if not out:
         raise SystemExit(f"oracle_schedule.py: --tasks={spec!r}: no task")
-    return out
+    return list(out.values())
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -149,11 +156,12 @@ def main(argv: list[str] | None = None) -> None:
             depths = [float(d) for d in args.switch_mm.split(",") if d.strip()]
         except ValueError:
             raise SystemExit(f"oracle_schedule.py: --switch-mm={args.switch_mm!r}: expected comma-separated numbers")
-        bad = [d for d in depths if not 0.0 < d <= 3.6]
+        h_mm = EpisodeConfig().success_depth * 1e3
+        bad = [d for d in depths if not 0.0 < d <= h_mm]
         if not depths or bad:
             raise SystemExit(f"oracle_schedule.py: --switch-mm={args.switch_mm!r}: {bad or 'no depth'} outside "
-                             "(0, 3.6] mm (the success depth)")
-        settings = [(0.4, 1.2e-5, 0.0, d) for d in depths]
+                             f"(0, {h_mm:g}] mm (the success depth)")
+        settings = [bang_bang(d) for d in depths]
     rows = [run_setting(tasks, *s, trials=args.trials, seed=args.seed, variation=var, depth_key=DEPTH_KEYS[args.depth])
             for s in settings]
     tag = "".join(["" if args.depth == "true" else f"_{args.depth}",

@@ -32,8 +32,9 @@ Reward (Eq. 15): k_i·progress(mm) − k_F‖F_P‖ − k_M‖M_P‖ − k_stp +
 failure | ``timeout_reward`` = k_f on a timeout), with F_z left out of ‖F_P‖ for interference fits
 (f < 0); with ``EpisodeConfig.axial_reward_exempt="past_rim"`` only while the axial failure bound is
 lifted, past the rim (:func:`fitrl.envs.limits.axial_reward_exempt`). F_P, M_P come from the measured
-compensated wrench moved to O_P (Eq. 5). Success: true depth ≥ H. Failure: |F'_S| over the force limits or |V_P| over the vision limits (ground truth, at
-the camera scale). Truncation: T_max steps (paid k_f: METHOD.md §2 counts it as a failure).
+compensated wrench moved to O_P (Eq. 5). Success: true depth ≥ H. Failure: |F'_S| over the force
+limits or |V_P| over the vision limits (ground truth, at the camera scale). Truncation: T_max steps
+(paid k_f: METHOD.md §2 counts it as a failure).
 
 Example:
     >>> from fitrl.envs.tasks import FitRange, decompose_fit_range
