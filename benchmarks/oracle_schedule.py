@@ -28,6 +28,7 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import torch
@@ -76,13 +77,11 @@ def action_for(k_fz: float, fraction: float) -> float:
     return float(np.clip(a, -1.0, 1.0))
 
 
-def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: float, trials: int, seed: int,
-                variation: VariationConfig, depth_key=DEPTH_KEYS["true"]) -> dict:
+def schedule_policy(fraction: float, entry: float, inside: float, switch_mm: float,
+                    depth_key=DEPTH_KEYS["true"]) -> Callable:
+    """``policy_for(env)`` of the two-phase schedule: k_F,z = ``entry`` while ``td[depth_key]`` is less than
+    ``switch_mm`` deep, ``inside`` below it, every other gain at k̂ (a = 0)."""
     a_entry, a_inside = action_for(entry, fraction), action_for(inside, fraction)
-
-    def make_env(ts, n, slot_tasks):
-        return make_agent_env(ts, n, controller=FVFCController(residual_fraction=fraction), vision="analytic",
-                              variation=variation, slot_tasks=slot_tasks, seed=seed)
 
     def policy_for(env):
         adim = env.action_spec.shape[-1]
@@ -94,6 +93,16 @@ def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: 
             td.set("action", a)
             return td
         return policy
+    return policy_for
+
+
+def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: float, trials: int, seed: int,
+                variation: VariationConfig, depth_key=DEPTH_KEYS["true"]) -> dict:
+    policy_for = schedule_policy(fraction, entry, inside, switch_mm, depth_key)
+
+    def make_env(ts, n, slot_tasks):
+        return make_agent_env(ts, n, controller=FVFCController(residual_fraction=fraction), vision="analytic",
+                              variation=variation, slot_tasks=slot_tasks, seed=seed)
 
     # one batch per geometry variant (G7's hole, G8's peg), every trial of a variant at once
     _, recs = evaluate_tasks(make_env, policy_for, "oracle", tasks, trials, seed, max_envs=len(tasks) * trials)

@@ -45,6 +45,7 @@ from pathlib import Path
 from fitrl.common.jobs import Job, run_jobs
 from fitrl.common.provenance import write_and_print
 from fitrl.common.validate import check_int, check_number
+from fitrl.evaluation.force_metrics import FORCE_METRICS, force_means
 
 ROOT = Path(__file__).resolve().parents[1]
 EVAL_SEED = 777  # never a training seed here: training uses seed k and its derived streams
@@ -133,22 +134,6 @@ def summarise(per_seed: dict[int, dict[str, float]], target: float) -> dict:
 
 
 CONSTANT_BASELINES = ("fvfc-cp", "fbcc")  # no training: evaluated once per call with --baselines
-FORCE_METRICS = {"lateral_n": ("max_force_n", (0, 1)), "axial_n": ("max_force_n", (2,)),
-                 "moment_nm": ("max_moment_nm", (0, 1, 2))}
-
-
-def force_means(rows: list[dict], cells: list[str]) -> dict[str, float | None]:
-    """Mean over ``cells`` of each :data:`FORCE_METRICS` entry (its axes averaged) of one evaluation's rows;
-    None where a cell had no successful episode (no maxima)."""
-    by_task = {r["task"]: r for r in rows}
-    missing = [c for c in cells if c not in by_task]
-    if missing:
-        raise ValueError(f"evaluation has no rows for cells {missing}")
-    out: dict[str, float | None] = {}
-    for name, (key, axes) in FORCE_METRICS.items():
-        vals = [by_task[c][key][a] for c in cells for a in axes]
-        out[name] = None if any(v is None for v in vals) else sum(vals) / len(vals)
-    return out
 
 
 def force_comparison(per_seed: dict[int, dict[str, dict[str, float | None]]], pd: str = "fvfc-mtrl-pd",

@@ -1,0 +1,35 @@
+"""The force metric of the paper's Tables 4–5 as the seed tables report it: one number per axis group.
+
+Each evaluation row (``fitrl evaluate --json``, :class:`fitrl.collectors.rollout.CellResult`) holds per
+axis the mean, over its successful episodes, of the per-episode maximum of the mean-filtered wrench at
+O_P (``max_force_n``, ``max_moment_nm``). :func:`force_means` averages those over the named cells and
+over the axes of each group of :data:`FORCE_METRICS`: lateral |F_x|, |F_y|; axial |F_z|; moments |M_x|,
+|M_y|, |M_z|.
+
+Example:
+    >>> row = {"task": "T1", "max_force_n": [0.3, 0.5, 2.0], "max_moment_nm": [0.006, 0.009, 0.003]}
+    >>> {k: round(v, 4) for k, v in force_means([row], ["T1"]).items()}
+    {'lateral_n': 0.4, 'axial_n': 2.0, 'moment_nm': 0.006}
+"""
+
+from __future__ import annotations
+
+from typing import Mapping, Sequence
+
+#: name -> (row key, axes averaged)
+FORCE_METRICS: dict[str, tuple[str, tuple[int, ...]]] = {
+    "lateral_n": ("max_force_n", (0, 1)), "axial_n": ("max_force_n", (2,)), "moment_nm": ("max_moment_nm", (0, 1, 2))}
+
+
+def force_means(rows: Sequence[Mapping], cells: Sequence[str]) -> dict[str, float | None]:
+    """Mean over ``cells`` of each :data:`FORCE_METRICS` entry (its axes averaged) of one evaluation's rows;
+    None where a cell had no successful episode (no maxima). Raises if a cell has no row."""
+    by_task = {r["task"]: r for r in rows}
+    missing = [c for c in cells if c not in by_task]
+    if missing:
+        raise ValueError(f"evaluation has no rows for cells {missing}")
+    out: dict[str, float | None] = {}
+    for name, (key, axes) in FORCE_METRICS.items():
+        vals = [by_task[c][key][a] for c in cells for a in axes]
+        out[name] = None if any(v is None for v in vals) else sum(vals) / len(vals)
+    return out

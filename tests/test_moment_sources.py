@@ -1,0 +1,51 @@
+"""benchmarks/moment_sources.py: the moment maxima are set at the landing (F_z times a lever of a few mm),
+a softer landing lowers them, and bad input is refused with the value."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "moment_sources.py"
+spec = importlib.util.spec_from_file_location("moment_bench", SCRIPT)
+ms = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(ms)
+
+TASKS = decompose_fit_range(FitRange())
+T3 = 2
+
+
+def test_fvfc_cp_moment_peaks_at_the_landing():
+    """Measured (8 episodes, seeds 1-3): median peak 0.04-0.06 mm deep, F_z 1.7-3.0 N, lever 3.9-4.3 mm."""
+    p = ms.peak_row(ms.constant_env("constant", ms.DEFAULT_K_HAT, VariationConfig.realistic(), 1), ms.zero_for,
+                    TASKS, T3, 8, 1, "fvfc-cp")
+    assert p["success"] >= 0.75
+    assert p["peak_depth_mm_p10_50_90"][1] < 0.2  # on the chamfer, not inside the hole
+    assert p["peak_fz_n_median"] > 1.0
+    assert 2.5 < p["lever_mm_median"] < 6.0
+
+
+def test_a_softer_landing_lowers_the_moment_maxima():
+    """k_F,z 2e-5 until 0.9 mm against k̂'s 6e-6: 0.0047 vs 0.0059 N·m on T3 (ratios 0.74-0.84 on seeds 1-3)."""
+    var = VariationConfig.realistic()
+    stiff = ms.cell_rows(ms.constant_env("constant", ms.DEFAULT_K_HAT, var, 1), ms.zero_for, TASKS[T3:T3 + 1], 8,
+                         1, "fvfc-cp")
+    soft = ms.cell_rows(ms.constant_env("fvfc", ms.DEFAULT_K_HAT, var, 1, 1.0), ms.landing_policy(1.0, 2e-5, 0.9),
+                        TASKS[T3:T3 + 1], 8, 1, "landing")
+    assert soft["per_task"]["T3"]["success"] >= 0.75 and stiff["per_task"]["T3"]["success"] >= 0.75
+    assert soft["forces"]["moment_nm"] < 0.9 * stiff["forces"]["moment_nm"]
+    assert soft["forces"]["axial_n"] < stiff["forces"]["axial_n"]
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--trials", "0"], "--trials 0: expected >= 1"),
+    (["--sections", "peak,forces"], "['forces']; allowed: fvfc_gains"),
+    (["--sections", ","], "none given"),
+    (["--run", "/nonexistent/run"], "'/nonexistent/run': no actor_meta.json"),
+])
+def test_bad_input_is_refused_with_the_value(argv, message):
+    with pytest.raises(SystemExit) as e:
+        ms.main([*argv, "--result", "-"])
+    assert message in str(e.value)
