@@ -13,6 +13,7 @@ successful episodes, averaged over the cells):
 * ``landing``: the two-phase k_F,z schedule of ``benchmarks/oracle_schedule.py`` on the robot's depth
   estimate (``entry`` until ``switch_mm``, 0 below), every other gain at k̂; the entry gain from k̂ up
   to 2e-5 m/N (1.2e-5 is the top of the residual range; above it needs ``residual_fraction`` 1.0).
+  Success also on G6 and G7 (Table 6), whose targets bound how soft the landing may be.
 * ``peak``: where each successful episode's largest |M_x|, |M_y| happens: the true depth, F_z at that
   step and the lever |M|/F_z; for FVFC-CP, FBCC and any ``--run`` actor (a task-agnostic student).
 
@@ -44,7 +45,7 @@ import torch
 from fitrl.collectors.rollout import FILTERED_KEY, episode_seed, evaluate_tasks, rollout_steps, zero_policy
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
-from fitrl.envs.tasks import Task
+from fitrl.envs.tasks import Task, batch_groups
 from fitrl.evaluation.force_metrics import force_means
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_NAMES, FVFCController
@@ -91,8 +92,8 @@ def fbcc_settings() -> list[tuple[str, torch.Tensor]]:
 
 
 #: (residual_fraction, k_Fz until the switch, switch depth of the robot's estimate in mm); 0 below it
-LANDING = [(0.4, 6e-6, 0.9), (0.4, 9e-6, 0.9), (0.4, 1.2e-5, 0.9), (1.0, 1.6e-5, 0.9), (1.0, 2e-5, 0.9),
-           (1.0, 2e-5, 0.5)]
+LANDING = [(0.4, 6e-6, 0.9), (0.4, 9e-6, 0.9), (0.4, 1.2e-5, 0.9), (1.0, 1.6e-5, 0.9), (1.0, 1.6e-5, 0.6),
+           (1.0, 2e-5, 0.9), (1.0, 2e-5, 0.6), (1.0, 2e-5, 0.3)]
 
 
 def landing_policy(fraction: float, entry: float, switch_mm: float) -> Callable:
@@ -112,12 +113,14 @@ def zero_for(env):
     return zero_policy(env.action_spec.shape[-1])
 
 
-def cell_rows(make_env, policy_for, tasks: Sequence[Task], trials: int, seed: int, name: str) -> dict:
+def cell_rows(make_env, policy_for, tasks: Sequence[Task], trials: int, seed: int, name: str,
+              force_cells: Sequence[Task] | None = None) -> dict:
+    """Success and failures per task, and the force metric over ``force_cells`` (default all ``tasks``)."""
     rows, _ = evaluate_tasks(make_env, policy_for, name, list(tasks), trials, seed)
     rows = [asdict(r) for r in rows]
     return {"per_task": {r["task"]: {"success": r["success_rate"], "failures": r["extra"].get("failures", {})}
                          for r in rows},
-            "forces": force_means(rows, [t.name for t in tasks])}
+            "forces": force_means(rows, [t.name for t in (force_cells or tasks)])}
 
 
 def peak_row(make_env, policy_for, tasks: Sequence[Task], ti: int, trials: int, seed: int, method: str) -> dict:
@@ -184,11 +187,13 @@ def main(argv: list[str] | None = None) -> None:
         out["fbcc_gains"] = [{"name": n, "gains": dict(zip(FBCC_GAIN_NAMES, g.tolist())),
                               **cell_rows(constant_env("fbcc", g, var, a.seed), zero_for, tasks, a.trials,
                                           a.seed, "fbcc")} for n, g in fbcc_settings()]
-    if "landing" in sections:
+    if "landing" in sections:  # T1-T4 (the force cells) first, so their episodes are the other sections'
+        groups = {g.name: g for g in batch_groups()}
+        cells = [*tasks, groups["G6"], groups["G7"]]
         out["landing"] = [{"name": f"k_Fz {e:g} until {s:g} mm, then 0", "residual_fraction": fr,
                            "k_Fz_entry": e, "switch_mm": s,
                            **cell_rows(constant_env("fvfc", DEFAULT_K_HAT, var, a.seed, fr), landing_policy(fr, e, s),
-                                       tasks, a.trials, a.seed, "landing")} for fr, e, s in LANDING]
+                                       cells, a.trials, a.seed, "landing", force_cells=tasks)} for fr, e, s in LANDING]
     if "peak" in sections:
         methods: list[tuple[str, Callable, Callable]] = [
             ("fvfc-cp", constant_env("constant", DEFAULT_K_HAT, var, a.seed), zero_for),
