@@ -47,6 +47,7 @@ from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
 from fitrl.envs.tasks import Task, batch_groups
 from fitrl.evaluation.force_metrics import force_means
+from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env, read_task_agnostic_meta
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_NAMES, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_LOW
@@ -171,9 +172,10 @@ def main(argv: list[str] | None = None) -> None:
         raise SystemExit(f"moment_sources.py: --sections {a.sections!r}: {bad or 'none given'}; allowed: "
                          f"{', '.join(allowed)}")
     for run in a.run:
-        if not (Path(run) / "actor_meta.json").is_file():
-            raise SystemExit(f"moment_sources.py: --run {run!r}: no actor_meta.json there (a fitrl train or "
-                             f"distill run folder)")
+        try:
+            read_task_agnostic_meta(run)
+        except (OSError, ValueError) as e:
+            raise SystemExit(f"moment_sources.py: --run {run!r}: {e}")
     torch.set_num_threads(1)
     t0 = time.time()
     var = VariationConfig.from_name(a.variation)
@@ -199,12 +201,7 @@ def main(argv: list[str] | None = None) -> None:
             ("fvfc-cp", constant_env("constant", DEFAULT_K_HAT, var, a.seed), zero_for),
             ("fbcc", constant_env("fbcc", tuned_gains("fbcc"), var, a.seed), zero_for)]
         for run in a.run:
-            from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env
-
             actor, meta = load_actor(run, "best")
-            if meta["task_encoding"]:
-                raise SystemExit(f"moment_sources.py: --run {run!r} holds a task-encoded actor (a teacher); "
-                                 f"give a task-agnostic one (student or DR)")
             pol = actor_policy(actor, meta)
             methods.append((run, lambda ts, n, st, meta=meta: make_policy_env(
                 meta, ts, n, seed=a.seed, variation=var, slot_tasks=st), lambda env, pol=pol: pol))

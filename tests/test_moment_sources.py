@@ -43,7 +43,7 @@ def test_a_softer_landing_lowers_the_moment_maxima():
     (["--trials", "0"], "--trials 0: expected >= 1"),
     (["--sections", "peak,forces"], "['forces']; allowed: fvfc_gains"),
     (["--sections", ","], "none given"),
-    (["--run", "/nonexistent/run"], "'/nonexistent/run': no actor_meta.json"),
+    (["--run", "/nonexistent/run"], "run folder /nonexistent/run does not exist"),
 ])
 def test_bad_input_is_refused_with_the_value(argv, message):
     with pytest.raises(SystemExit) as e:

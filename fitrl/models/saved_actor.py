@@ -109,6 +109,16 @@ def read_meta(run_dir: str | os.PathLike) -> dict:
     return meta
 
 
+def read_task_agnostic_meta(run_dir: str | os.PathLike) -> dict:
+    """:func:`read_meta`, refusing a task-encoded actor (a teacher needs a task id, so it cannot play a
+    Table 6 group or a fit it was not trained on)."""
+    meta = read_meta(run_dir)
+    if meta["task_encoding"]:
+        raise ValueError(f"{run_dir} holds a task-encoded actor ({meta.get('method')!r}, a teacher); give a "
+                         f"task-agnostic one (a student, DR or STRL)")
+    return meta
+
+
 def build_actor(meta: dict):
     """A fresh actor with the architecture ``meta`` describes (random weights)."""
     from fitrl.models.networks import make_actor
