@@ -1,1 +1,1 @@
-"""Evaluation: any method (constant baseline or saved actor) on subtasks, batch groups and fit sweeps; the suite behind ``fitrl run``; the physics and vision checks."""
+"""Evaluation: any method (constant baseline or saved actor) on subtasks, batch groups and fit sweeps; the suite behind ``fitrl run``; the force metric of the seed tables (Tables 4–5); the physics and vision checks."""
