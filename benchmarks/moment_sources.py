@@ -103,6 +103,9 @@ def landing_policy(fraction: float, entry: float, switch_mm: float) -> Callable:
 
 
 def constant_env(mode: str, gains: torch.Tensor, variation: VariationConfig, seed: int, fraction: float = 0.4):
+    """``make_env`` for :func:`evaluate_tasks`: ``"constant"`` (FVFC-CP's law with ``gains``), ``"fbcc"``
+    (FBCC's with its nine ``gains``), or ``"fvfc"``: the residual FVFC around k̂ (``fraction``) that a
+    schedule policy drives (``gains`` unused)."""
     def make_env(ts, n, slot_tasks):
         ctrl = FVFCController(mode=mode, k_hat=gains) if mode != "fvfc" else FVFCController(residual_fraction=fraction)
         return make_agent_env(ts, n, controller=ctrl, vision="analytic", variation=variation,
