@@ -52,7 +52,7 @@ loss:
   loss_function: l2    # critic distance: l2 (Eq. 19, squared error; teachers >= 95 % and students >= 98 % per subtask on 5 of 5 seeds, smooth_l1 3 and 4: benchmarks/results/seeds_default_l2.json) | smooth_l1 (TorchRL SACLoss default, Huber; every run trained at <= b99203c, and the seed tables but seeds_default_l2.json) | l1
   pcgrad: true         # Eq. 20 over per-task actor and critic gradients (mtsac only)
   pcgrad_reduction: mean  # mean | sum (PCGrad paper Alg. 1)
-  pcgrad_scope: joint  # joint (both critics' gradients together) | per_critic (Eq. 20 per critic, as the paper; smooth-L1: lower T1 on 2 seeds; l2: same T1-T4, G6/G7 no better, F_z higher: benchmarks/results/seeds_default_l2_per_critic.json)
+  pcgrad_scope: joint  # joint (both critics' gradients together) | per_critic (Eq. 20 per critic, as the paper; smooth-L1: lower T1 on 2 seeds; l2, 3 seeds: same T1-T4, G6/G7 no better, F_z higher: benchmarks/results/seeds_default_l2_per_critic.json)
   critic_warmup_updates: 0  # first updates train critics and alpha only
   lstm_recurrence: compiled  # compiled (torch.compile of the LSTM recurrences in the PCGrad update: same values to float rounding, faster; eager where compiling fails) | eager (every run trained at <= fcec9fc)
   adam_kernel: auto     # auto (PyTorch's fused Adam where the device supports it) | fused | per_parameter (the loop every run trained at <= febe533 used; not bit-equal to fused)
