@@ -47,7 +47,7 @@ from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
 from fitrl.envs.tasks import Task, batch_groups
 from fitrl.evaluation.force_metrics import force_means
-from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env, read_task_agnostic_meta
+from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env, task_agnostic_problems
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_NAMES, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_LOW
@@ -174,11 +174,9 @@ def main(argv: list[str] | None = None) -> None:
     if bad or not sections:
         raise SystemExit(f"moment_sources.py: --sections {a.sections!r}: {bad or 'none given'}; allowed: "
                          f"{', '.join(allowed)}")
-    for run in a.run:
-        try:
-            read_task_agnostic_meta(run)
-        except (OSError, ValueError) as e:
-            raise SystemExit(f"moment_sources.py: --run {run!r}: {e}")
+    problems = task_agnostic_problems(a.run)
+    if problems:
+        raise SystemExit(f"moment_sources.py: " + "; ".join(problems))
     torch.set_num_threads(1)
     t0 = time.time()
     var = VariationConfig.from_name(a.variation)

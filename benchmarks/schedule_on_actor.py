@@ -35,7 +35,7 @@ from fitrl.collectors.rollout import evaluate_tasks
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import VariationConfig
 from fitrl.envs.config import EpisodeConfig
-from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env, read_task_agnostic_meta
+from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env, task_agnostic_problems
 from fitrl.transforms.controller import DEFAULT_K_HAT
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -102,11 +102,9 @@ def main(argv: list[str] | None = None) -> None:
     h_mm = EpisodeConfig().success_depth * 1e3
     if not 0.0 < a.switch_mm <= h_mm:
         raise SystemExit(f"schedule_on_actor.py: --switch-mm {a.switch_mm:g} outside (0, {h_mm:g}] mm (the success depth)")
-    for run in a.run:
-        try:
-            read_task_agnostic_meta(run)
-        except (OSError, ValueError) as e:
-            raise SystemExit(f"schedule_on_actor.py: --run {run!r}: {e}")
+    problems = task_agnostic_problems(a.run)
+    if problems:
+        raise SystemExit(f"schedule_on_actor.py: " + "; ".join(problems))
     torch.set_num_threads(1)
     t0 = time.time()
     tasks = select_tasks(TASKS)

@@ -119,6 +119,18 @@ def read_task_agnostic_meta(run_dir: str | os.PathLike) -> dict:
     return meta
 
 
+def task_agnostic_problems(run_dirs: Sequence[str | os.PathLike]) -> list[str]:
+    """Why each of ``run_dirs`` cannot play a group or a fit sweep (:func:`read_task_agnostic_meta`'s
+    errors, one ``"--run 'DIR': why"`` line per bad folder); empty if all can."""
+    problems = []
+    for run in run_dirs:
+        try:
+            read_task_agnostic_meta(run)
+        except (OSError, ValueError) as e:
+            problems.append(f"--run {str(run)!r}: {e}")
+    return problems
+
+
 def build_actor(meta: dict):
     """A fresh actor with the architecture ``meta`` describes (random weights)."""
     from fitrl.models.networks import make_actor
