@@ -38,7 +38,7 @@ from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
 from fitrl.envs.config import EpisodeConfig
 from fitrl.envs.tasks import Task, batch_groups, fit_sweep
 from fitrl.envs.peg_env import FAILURE_CODES
-from fitrl.collectors.rollout import evaluate_tasks
+from fitrl.collectors.rollout import evaluate_tasks, zero_policy
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
 from fitrl.common.provenance import write_and_print
 
@@ -77,22 +77,29 @@ def action_for(k_fz: float, fraction: float) -> float:
     return float(np.clip(a, -1.0, 1.0))
 
 
-def schedule_policy(fraction: float, entry: float, inside: float, switch_mm: float,
-                    depth_key=DEPTH_KEYS["true"]) -> Callable:
-    """``policy_for(env)`` of the two-phase schedule: k_F,z = ``entry`` while ``td[depth_key]`` is less than
-    ``switch_mm`` deep, ``inside`` below it, every other gain at k̂ (a = 0)."""
+def with_kfz_schedule(policy: Callable, fraction: float, entry: float, inside: float, switch_mm: float,
+                      depth_key=DEPTH_KEYS["true"]) -> Callable:
+    """``policy`` with its k_F,z action replaced: ``entry`` while ``td[depth_key]`` is less than
+    ``switch_mm`` deep, ``inside`` below it (Eq. 14's residual map with ``fraction``); its other actions kept."""
     a_entry, a_inside = action_for(entry, fraction), action_for(inside, fraction)
 
-    def policy_for(env):
-        adim = env.action_spec.shape[-1]
+    def scheduled(td):
+        td = policy(td)
+        depth = td[depth_key].reshape(-1)
+        a = td["action"].clone()
+        a[:, KFZ] = torch.where(depth < switch_mm * 1e-3, a_entry, a_inside)
+        td.set("action", a)
+        return td
+    return scheduled
 
-        def policy(td):
-            depth = td[depth_key].reshape(-1)
-            a = torch.zeros(depth.shape[0], adim)
-            a[:, KFZ] = torch.where(depth < switch_mm * 1e-3, a_entry, a_inside)
-            td.set("action", a)
-            return td
-        return policy
+
+def schedule_policy(fraction: float, entry: float, inside: float, switch_mm: float,
+                    depth_key=DEPTH_KEYS["true"]) -> Callable:
+    """``policy_for(env)`` of the two-phase schedule: :func:`with_kfz_schedule` on the constant policy
+    a = 0, i.e. every other gain at k̂."""
+    def policy_for(env):
+        return with_kfz_schedule(zero_policy(env.action_spec.shape[-1]), fraction, entry, inside, switch_mm,
+                                 depth_key)
     return policy_for
 
 

@@ -39,7 +39,8 @@ from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env, 
 from fitrl.transforms.controller import DEFAULT_K_HAT
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from oracle_schedule import DEPTH_KEYS, KFZ, action_for, select_tasks  # benchmarks/oracle_schedule.py
+import oracle_schedule  # benchmarks/oracle_schedule.py, beside this script
+from oracle_schedule import DEPTH_KEYS, KFZ, select_tasks
 
 RESULTS = Path(__file__).resolve().parent / "results"
 TASKS = "subtasks,G6,G7"
@@ -48,17 +49,8 @@ TASKS = "subtasks,G6,G7"
 def with_kfz_schedule(policy: Callable, switch_mm: float, fraction: float, entry: float = 1.2e-5,
                       inside: float = 0.0) -> Callable:
     """``policy`` with its k_F,z action replaced: ``entry`` while the robot's depth estimate is less than
-    ``switch_mm`` deep, ``inside`` below it (Eq. 14's residual map with the actor's ``fraction``)."""
-    a_entry, a_inside = action_for(entry, fraction), action_for(inside, fraction)
-
-    def swapped(td):
-        td = policy(td)
-        depth = td[DEPTH_KEYS["observed"]].reshape(-1)
-        a = td["action"].clone()
-        a[:, KFZ] = torch.where(depth < switch_mm * 1e-3, a_entry, a_inside)
-        td.set("action", a)
-        return td
-    return swapped
+    ``switch_mm`` deep, ``inside`` below it (``oracle_schedule.with_kfz_schedule`` on the observed depth)."""
+    return oracle_schedule.with_kfz_schedule(policy, fraction, entry, inside, switch_mm, DEPTH_KEYS["observed"])
 
 
 def cells(rows) -> dict:
