@@ -1,0 +1,2 @@
+"""Tools that write data the package reads: ``gain_search --write-gains`` writes ``configs/gains/*.yaml``;
+``calibrate_groups`` measures the batch-group fits of Table 6."""
