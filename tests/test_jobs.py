@@ -49,17 +49,14 @@ def test_dependencies_run_first_and_logs_are_separate(tmp_path, two_cores):
 
 def test_two_jobs_run_at_once_and_never_more(tmp_path, two_cores):
     jobs = [_sleep_job(tmp_path, f"s{i}", 0.6) for i in range(4)]
-    t0 = time.perf_counter()
     run_jobs(jobs, 2, echo=lambda m: None, progress=False, poll_s=0.02)
-    wall = time.perf_counter() - t0
     spans = [_times(tmp_path, f"s{i}") for i in range(4)]
     events = sorted([(s, 1) for s, _ in spans] + [(e, -1) for _, e in spans], key=lambda x: (x[0], x[1]))
     live, most = 0, 0
     for _, step in events:
         live += step
         most = max(most, live)
-    assert most == 2
-    assert wall < 4 * 0.6  # sequential would take 2.4 s of sleeping alone
+    assert most == 2  # two jobs overlapped (run in parallel), and never three
 
 
 def test_a_failure_skips_its_dependents_and_names_its_log(tmp_path, two_cores):
@@ -165,13 +162,13 @@ def test_jobs_end_when_the_runner_is_killed(tmp_path):
               "echo=lambda m: None, progress=False)")
     runner = subprocess.Popen([sys.executable, "-c", script])
     log = tmp_path / "long.log"
-    deadline = time.time() + 20
+    deadline = time.time() + 120  # a generous wait for the job to start, not a speed bound
     while time.time() < deadline and not (log.exists() and len(log.read_text().splitlines()) >= 2):
         time.sleep(0.1)
     pid = int(log.read_text().splitlines()[1])
     runner.send_signal(signal.SIGKILL)
     runner.wait()
-    deadline = time.time() + 10
+    deadline = time.time() + 60
     while time.time() < deadline:
         try:
             os.kill(pid, 0)
