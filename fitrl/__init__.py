@@ -2,7 +2,8 @@
 
 Implements FVFC-MTRL-PD (Wang et al., "A robust and compliant robotic assembly control strategy for
 batch precision assembly task with uncertain fit types and fit amounts") over a batched MuJoCo
-simulator. See ``README.md`` and ``../shared/METHOD.md`` for the equations.
+simulator. See ``README.md``, ``docs/method.md`` (the equations, each with the module that implements it)
+and ``docs/simulator.md`` (the MuJoCo model and its measured facts).
 """
 
 import os as _os

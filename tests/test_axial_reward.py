@@ -1,6 +1,6 @@
 """Eq. 15's F_z exemption for interference fits: ``EpisodeConfig.axial_reward_exempt``.
 
-``interference`` (default, METHOD.md §2) leaves F_z out of r_FM on every step of an interference fit;
+``interference`` (default, docs/method.md §2.3) leaves F_z out of r_FM on every step of an interference fit;
 ``past_rim`` only once the axial failure bound is lifted (fitrl.envs.limits), so a peg pressed on the
 rim pays for its push. Measured on the same episode under both rules.
 """

@@ -114,7 +114,7 @@ def test_truncation_at_t_max_and_step_count():
         rewards.append(td["reward"].item())
     assert td["truncated"].item() and not td["terminated"].item()
     assert td["step_count"].item() == 150 and td["info", "failure_code"].item() == 3
-    # a timeout is a failure (METHOD.md §2): paid k_f = −10 on its last step, on top of the step penalty
+    # a timeout is a failure (docs/method.md §2.2): paid k_f = −10 on its last step, on top of the step penalty
     assert rewards[-1] == pytest.approx(-10.05, abs=1e-3) and max(rewards[:-1]) > -1.0
 
 

@@ -1,4 +1,4 @@
-"""Physical claims of the contact model, measured (SIMULATOR.md numbers, re-measured here)."""
+"""Physical claims of the contact model, measured (docs/simulator.md, re-measured here)."""
 
 import numpy as np
 import pytest
@@ -66,9 +66,9 @@ def test_tilted_start_still_behaves():
 
 
 def test_entry_peak_stays_at_the_sliding_force(aligned):
-    """SIMULATOR.md: test the entry peak, not only the sliding force. With the peg's rounded 30 µm bottom
-    edge (GeometryConfig.peg_edge_break) the peak F'_z of an aligned descent through the 0.1 mm chamfer
-    is the sliding force: measured 1.16 / 1.87 / 2.58 / 3.44 N against 1.16 / 1.87 / 2.58 / 3.29 N
+    """Test the entry peak, not only the sliding force (docs/simulator.md, "Hole and peg construction").
+    With the peg's rounded 30 µm bottom edge (GeometryConfig.peg_edge_break) the peak F'_z of an
+    aligned descent through the 0.1 mm chamfer is the sliding force: measured 1.16 / 1.87 / 2.58 / 3.44 N against 1.16 / 1.87 / 2.58 / 3.29 N
     sliding at f = -0.01 / -0.02 / -0.03 / -0.04 mm (a sharp peg corner: 1.27 / 2.51 / 3.75 N peaks)."""
     for c in aligned["cases"][len(CLEARANCE):]:
         assert c["max_axial_force_n"] <= 1.08 * c["axial_force_n"] + 0.02, c

@@ -1,4 +1,4 @@
-"""``subtask_fits``: each subtask's one fit (METHOD.md §1) or a fresh fit inside its interval per reset."""
+"""``subtask_fits``: each subtask's one fit (docs/method.md §1) or a fresh fit inside its interval per reset."""
 
 import numpy as np
 import pytest

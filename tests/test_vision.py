@@ -1,4 +1,4 @@
-"""Vision features V_P (METHOD.md §3, Eq. 6): analytic projection, occlusion, the seeded camera
+"""Vision features V_P (docs/method.md §3.3, Eq. 6): analytic projection, occlusion, the seeded camera
 error model of the transform, specs, and the rendered path against the analytic one."""
 
 import json

@@ -8,7 +8,7 @@ vision and no calibration error) and pushes softly, the way a careful operator w
    once aligned (|e_xy| < ``align_tol``, all angles < ``tilt_tol``);
 2. inside (depth > ``inside``): no more lateral/angular commands (the walls guide the peg; an
    integrating lateral command would wind up against them), constant descent of ``descent`` per
-   step (Δz_ref = 50 µm, METHOD.md §3), and a soft force cap: the mean-filtered measured F'_z
+   step (Δz_ref = 50 µm, docs/method.md §3.4), and a soft force cap: the mean-filtered measured F'_z
    (Eq. 4, :class:`fitrl.transforms.force.InsertionPointForce`) over ``force_cap`` at the rim (above ``rim``) backs the flange
    off by ``backoff`` instead of pressing on.
 

@@ -14,7 +14,7 @@ After each round of updates the policy's tensors are pushed (``update_policy_wei
 ``RayWeightSyncScheme``): the actor's parameters and :class:`~fitrl.collectors.schedule.CollectionPolicy`'s
 ``warming_up`` flag, a registered buffer for this reason (Python attributes do not travel).
 
-Checked pitfalls of torchrl 0.14.1 / Ray 2.61 (``../shared/RAY.md``) and what is done about them:
+Checked pitfalls of torchrl 0.14.1 / Ray 2.61 (``docs/ray.md``, "Pitfalls handled") and what is done about them:
 ``total_frames=-1`` collects nothing (:data:`FRAMES_FOREVER` instead); CPUs are budgeted explicitly
 (1 per worker, no 2 GiB memory reservation, a local cluster of exactly ``W`` CPUs); MuJoCo's batch
 steps on the worker's CPUs (:class:`WorkerEnv`); each worker's policy RNG is seeded on its own

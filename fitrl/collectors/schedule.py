@@ -10,8 +10,8 @@ loop. (TorchRL filters reset inputs out of auto-resets, so a reset-time hook is 
 
 :class:`CollectionPolicy` is the actor, except while ``warming_up`` (set by the training loop) where
 it is the k̂ policy: ``a = clip(σ ε, −1, 1)`` with ``a = 0`` mapping to the constant FVFC-CP gains
-(Eq. 14), so the buffers start with sensible episodes (LEARNING.md), or another warm-up behaviour
-(e.g. :class:`~fitrl.collectors.warmup.TwoPhaseWarmup`). It writes only ``"action"`` either way, so
+(Eq. 14), so the buffers start with sensible episodes (docs/learning.md, two-phase warm-up), or
+another warm-up behaviour (e.g. :class:`~fitrl.collectors.warmup.TwoPhaseWarmup`). It writes only ``"action"`` either way, so
 the collected batches keep one layout across the switch.
 
 Both are written by hand (TorchRL has no reset-time task scheduler; its ``init_random_frames`` draws

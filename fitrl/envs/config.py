@@ -1,7 +1,7 @@
 """Physical and episode parameters of the simulator, SI units, one place for every constant.
 
-The contact values are the measured ones of SIMULATOR.md; the episode values are the paper's
-(§3.2, Table 2, Eq. 15). Configs (YAML) may speak millimetres; they are converted once in
+The contact values are the measured ones of docs/simulator.md ("Contact parameters"); the episode
+values are the paper's (§3.2, Table 2, Eq. 15). Configs (YAML) may speak millimetres; they are converted once in
 :func:`fitrl.training.config.env_config_from_dict`.
 """
 
@@ -39,7 +39,7 @@ class GeometryConfig:
     peg_edge_break: float = DEFAULT_EDGE_BREAK
     hole_edge_break: float = DEFAULT_EDGE_BREAK
     wall_thickness: float = 2e-3
-    top_face_thickness: float = 20e-6  # stiff top face, set back by the chamfer (SIMULATOR.md)
+    top_face_thickness: float = 20e-6  # stiff top face, set back by the chamfer (docs/simulator.md)
     deform: str = "none"  # none | bulge | taper  (paper G8, deformed peg)
     deform_size: float = 10e-6  # radial size of the bulge / taper (m)
     density: float = 7850.0  # steel
@@ -87,8 +87,8 @@ class GeometryConfig:
     def top_face_depth(self) -> float:
         """Thickness of the stiff top face (m): ``top_face_thickness``, thinned to half a small edge.
 
-        The stiff face is a modelling device (SIMULATOR.md: it keeps a 0.3 mm-offset peg from sinking
-        into the soft rim); the soft 45° face below it keeps at least half the edge's height, so a
+        The stiff face is a modelling device (docs/simulator.md, "Contact parameters": it keeps a
+        0.3 mm-offset peg from sinking into the soft rim); the soft 45° face below it keeps at least half the edge's height, so a
         peg that overlaps the wall by less than half the edge lands on the soft face (no ledge).
         """
         e = self.hole_edge
@@ -97,7 +97,7 @@ class GeometryConfig:
 
 @dataclass(frozen=True)
 class ContactConfig:
-    """Measured MuJoCo settings for 10 µm fits (SIMULATOR.md, 'Contact parameters that work')."""
+    """Measured MuJoCo settings for 10 µm fits (docs/simulator.md, "Contact parameters")."""
 
     timestep: float = 2e-4
     substeps: int = 25  # one control step = 5 ms
@@ -157,7 +157,7 @@ AXIAL_REWARD_EXEMPT = ("interference", "past_rim")
 
 @dataclass(frozen=True)
 class EpisodeConfig:
-    """Paper §3.2 / Table 2 / Eq. 15, METHOD.md §2.
+    """Paper §3.2 / Table 2 / Eq. 15, docs/method.md §2.
 
     Episode geometry (reconstructed, docs/episode_geometry.md): the paper's stored Table 2 lost the
     "Assembly depth" value; 0.2 mm gap + 5 mm needed ≥ 104 steps against the paper's 80–97 means. No
@@ -184,7 +184,7 @@ class EpisodeConfig:
     rim_depth: float = 0.02e-3
     force_filter_window: int = 3  # control steps the failure limit's mean filter spans (F'_S, Eq. 4)
     # where Eq. 15's r_FM leaves F_z out (AXIAL_REWARD_EXEMPT, fitrl.envs.limits.axial_reward_exempt):
-    # "interference" (every step of an interference fit, METHOD.md §2) | "past_rim" (an interference peg
+    # "interference" (every step of an interference fit, docs/method.md §2.3) | "past_rim" (an interference peg
     # only once the axial failure bound stops applying to it, the rule of fitrl.envs.limits)
     axial_reward_exempt: str = "interference"
     k_insert_per_mm: float = 2.0  # k_i
@@ -193,7 +193,7 @@ class EpisodeConfig:
     step_penalty: float = 0.05  # k_stp
     success_reward: float = 20.0  # k_s
     failure_reward: float = -10.0  # k_f
-    # METHOD.md §2 counts T_max among the failures; the step stays a truncation (bootstrapped) but is
+    # docs/method.md §2.2 counts T_max among the failures; the step stays a truncation (bootstrapped) but is
     # paid like one: without it a slow T1/T2 insertion costs nothing beyond 0.05 per step
     timeout_reward: float = -10.0
     fault_speed: float = 5.0  # peg speed (m/s) that counts as an ejection (contact spikes reach ~1 m/s)

@@ -2,7 +2,7 @@
 
 A cross-section is a convex polygon given by its vertices (metres, counter-clockwise, centred on the
 part axis). Its size is its *circumscribed diameter* d (the paper's d_p, d_h). The fit amount
-f = d_hole − d_peg (METHOD.md §1, Table 1 sign) sizes the hole as the peg's polygon scaled by
+f = d_hole − d_peg (docs/method.md §1, Table 1 sign) sizes the hole as the peg's polygon scaled by
 d_hole / d_peg, so every side of the hole moves outward by ``apothem_i · f / d_peg``.
 
 Example:

@@ -4,7 +4,7 @@ Observation: a flat float32 vector [F'_S (6), flange displacement (6), depth est
 V_P from ground truth (4)].
 
 Action: shape ``(6,)``, the flange pose increment [Δx, Δy, Δz (m), Δα, Δβ, Δγ (rad)] within the step
-limits of METHOD.md §3 (``action_space``: ±1e-4 m, ±0.2° = ±3.49e-3 rad). A component outside them is
+limits of docs/method.md §3.1 (``action_space``: ±1e-4 m, ±0.2° = ±3.49e-3 rad). A component outside them is
 **clipped** to the limit (the simulator never moves further per step); the first clipped action of an
 env raises one ``UserWarning`` that says so. Another shape is a ``ValueError`` naming ``(6,)``.
 

@@ -99,7 +99,7 @@ def axial_reward_exempt(edge_depth: np.ndarray, fit: np.ndarray, rim_depth: floa
                         rule: str = "interference") -> np.ndarray:
     """Where Eq. 15's r_FM leaves F_z out of ‖F_P‖ (bool ``[N]``).
 
-    ``rule`` (``EpisodeConfig.axial_reward_exempt``): ``"interference"`` (METHOD.md §2: every step of an
+    ``rule`` (``EpisodeConfig.axial_reward_exempt``): ``"interference"`` (docs/method.md §2.3: every step of an
     interference fit, f < 0) or ``"past_rim"``: an interference fit only where :func:`axial_limit_applies`
     exempts F_z from the failure bound, so a peg pressed on the rim pays for its push as a clearance peg
     does. The paper's reason for the exemption, "a large axial force is inherent and unavoidable" in an

@@ -1,6 +1,7 @@
-"""MuJoCo model of the precision peg-in-hole cell (METHOD.md §1–2, SIMULATOR.md).
+"""MuJoCo model of the precision peg-in-hole cell (docs/method.md §1–2, docs/simulator.md).
 
-Construction, each choice measured in SIMULATOR.md:
+Construction (docs/simulator.md, "Hole and peg construction", "Contact parameters", "Suction cup and
+drive" say why each choice):
 
 * **Hole** — MuJoCo collides a mesh as its convex hull, so the hole is built from convex pieces
   around the opening. Per side one static body holds ONE convex prism (lower wall + 45° chamfer,
@@ -115,7 +116,9 @@ def _peg_vertices(poly: Polygon, height: float, deform: str, size: float, edge_b
 
 
 def _side_prism(a: float, n: np.ndarray, t: np.ndarray, length: float, mid_t: float, cfg) -> np.ndarray:
-    """One convex piece per side: lower wall + chamfer (SIMULATOR.md), world-aligned coordinates.
+    """One convex piece per side: lower wall + chamfer, world-aligned coordinates.
+
+    Why one piece: docs/simulator.md, "Hole and peg construction".
 
     Cross-section in (u = distance outward from the side line, z): (0, −D), (0, −c), (c−δ, −δ),
     (W, −δ), (W, −D); extruded along the side direction t. c is the hole's 45° edge (the chamfer, or

@@ -2,7 +2,7 @@
 
 Action: a 6-D flange pose increment [Δx, Δy, Δz (m), Δα, Δβ, Δγ (rad)] in the hole frame, rotation
 about the flange origin O_R (the cup pivot at the peg top), clipped per component to the step limits
-(METHOD.md §3: 1e-4 m, 0.2°). The controllers of :mod:`fitrl.transforms` map gains to this.
+(docs/method.md §3.1: 1e-4 m, 0.2°). The controllers of :mod:`fitrl.transforms` map gains to this.
 
 Observations (float32 unless noted):
 
@@ -34,7 +34,7 @@ failure | ``timeout_reward`` = k_f on a timeout), with F_z left out of ‖F_P‖
 lifted, past the rim (:func:`fitrl.envs.limits.axial_reward_exempt`). F_P, M_P come from the measured
 compensated wrench moved to O_P (Eq. 5). Success: true depth ≥ H. Failure: |F'_S| over the force
 limits or |V_P| over the vision limits (ground truth, at the camera scale). Truncation: T_max steps
-(paid k_f: METHOD.md §2 counts it as a failure).
+(paid k_f: docs/method.md §2.2 counts it as a failure).
 
 Example:
     >>> from fitrl.envs.tasks import FitRange, decompose_fit_range
@@ -64,7 +64,7 @@ from fitrl.envs.variation import EpisodeVariation, VariationConfig, sample_varia
 from fitrl.envs.wrench import gravity_compensate, insertion_point_lever, wrench_at_insertion_point
 
 FAILURE_CODES = {0: "none", 1: "force_limit", 2: "vision_limit", 3: "timeout", 4: "physics_fault"}
-#: ``PegInHoleEnv(subtask_fits=...)``: ``fixed`` (each task's one f, METHOD.md §1) | ``interval`` (a fresh
+#: ``PegInHoleEnv(subtask_fits=...)``: ``fixed`` (each task's one f, docs/method.md §1) | ``interval`` (a fresh
 #: f ~ U(task interval) at every reset: a batch's unknown fit inside its subtask)
 SUBTASK_FITS = ("fixed", "interval")
 
@@ -79,7 +79,7 @@ class PegInHoleEnv(EnvBase):
         slot_tasks: initial task per slot (default: round-robin over ``tasks``).
         fit_sampler: optional ``rng -> fit (m)``: draws a fresh fit amount at every reset (domain
             randomisation); the slot keeps its task's geometry and task id.
-        subtask_fits: ``fixed`` (default: each task's own f, METHOD.md §1) or ``interval``: a fresh f
+        subtask_fits: ``fixed`` (default: each task's own f, docs/method.md §1) or ``interval``: a fresh f
             drawn uniformly from the slot's task interval (Eq. 2's sub-interval) at every reset, with
             the episode seed's generator; every task needs an interval, and no ``fit_sampler``.
         variation: per-episode physical variation (:mod:`fitrl.envs.variation`), default none.

@@ -1,6 +1,6 @@
 """Fit-amount tasks: batch distribution (Eq. 1), decomposition into subtasks (Eq. 2), misalignment.
 
-Sign convention (paper Table 1, METHOD.md §1): f = d_hole − d_peg; f > 0 clearance, f < 0 interference.
+Sign convention (paper Table 1, docs/method.md §1): f = d_hole − d_peg; f > 0 clearance, f < 0 interference.
 
 Example:
     >>> tasks = decompose_fit_range(FitRange(-0.04e-3, 0.04e-3), n=4)
@@ -20,7 +20,7 @@ from fitrl.envs.config import check_fit_amount
 
 @dataclass(frozen=True)
 class FitRange:
-    """[d_p,min − d_h,max, d_p,max − d_h,min] of the batch, in METHOD.md's sign (metres)."""
+    """[d_p,min − d_h,max, d_p,max − d_h,min] of the batch, in Table 1's sign (docs/method.md §1; metres)."""
 
     low: float = -0.04e-3
     high: float = 0.04e-3
@@ -70,7 +70,7 @@ def decompose_fit_range(
     """Eq. 2: split the range into ``n`` sub-intervals of width κ = range/n.
 
     Each subtask T_j is a fixed f (the interval midpoint unless ``representative`` gives one per
-    task); the task with the largest clearance gets the wider ±0.4 mm start offset (METHOD.md §1).
+    task); the task with the largest clearance gets the wider ±0.4 mm start offset (docs/method.md §2.1).
     """
     if not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"number of subtasks n must be an integer >= 1, got {n!r}")

@@ -2,7 +2,7 @@
 
 Works on numpy arrays and torch tensors alike (elementwise arithmetic only).
 
-Frames (METHOD.md §3): O_S is the F/T sensor on the flange, O_P the centre of the peg's inserted
+Frames (docs/method.md §3.1): O_S is the F/T sensor on the flange, O_P the centre of the peg's inserted
 region (the peg bottom centre before contact, then half the insertion depth up the axis), z up.
 O_P's axes are taken parallel to O_S's (the grasp is nominally aligned), so R_SP = I and
 r_SP = O_P − O_S = (0, 0, −L) with L the sensor-to-O_P lever.

@@ -3,8 +3,8 @@
 Per case: mean axial force F'_z between 1.5 and 4 mm depth, max lateral force ‖(F_x, F_y)‖, max
 |moment| component (sensor frame), depth reached, outcome; for the interference cases, a linear fit of
 axial force against |f| (slope N/mm, R²). Added keys: the peak axial force of the whole descent (the
-entry peak a controller must stay under, SIMULATOR.md) and the edge geometry the case ran with (the
-hole chamfer and the peg/hole edge breaks, ``GeometryConfig``). JSON contract::
+entry peak a controller must stay under: docs/simulator.md, "Hole and peg construction") and the edge
+geometry the case ran with (the hole chamfer and the peg/hole edge breaks, ``GeometryConfig``). JSON contract::
 
     {"cases": [{"fit_mm", "offset_mm", "tilt_deg", "axial_force_n", "max_lateral_force_n",
                 "max_moment_nm", "depth_mm", "outcome", "max_axial_force_n", "chamfer_mm",

@@ -1,4 +1,4 @@
-"""Actor and twin-critic factories for multi-task SAC (METHOD.md §5, paper §3.3).
+"""Actor and twin-critic factories for multi-task SAC (docs/method.md §5.1, paper §3.3).
 
 Both networks read a stack of ``m`` frames ``observation: [*B, m, D]`` (newest frame last; ``D``
 includes the task one-hot for the teachers, not for the student) through a *feature extractor*:

@@ -1,7 +1,7 @@
 """Factories from a validated config (TorchRL ``sota-implementations/sac/utils.py`` style).
 
 Each ``make_*`` builds one piece from ``cfg`` (see ``configs/default.yaml``); :mod:`fitrl.training.build`
-wires them. Algorithms (METHOD.md §4–5):
+wires them. Algorithms (docs/method.md §4–5):
 
 =========  ===================  ============  =====================================================
 algo       method (evaluate)    tasks         notes

@@ -1,7 +1,7 @@
-"""Force–vision fusion controller (FVFC) and its baselines as action transforms (METHOD.md §3–4).
+"""Force–vision fusion controller (FVFC) and its baselines as action transforms (docs/method.md §3–4).
 
 The policy acts in *gain space*; :class:`FVFCController` turns its action into the flange pose
-increment the base env takes. Reconstructed Eqs. 7–9 (METHOD.md), as a pose increment at O_P:
+increment the base env takes. Reconstructed Eqs. 7–9 (docs/method.md §3.4), as a pose increment at O_P:
 
     Δx = k_F,x·F_P,x + k_V,x·s·e_x      Δα = k_M,x·M_P,x + k_V,α·e_α
     Δy = k_F,y·F_P,y + k_V,y·s·e_y      Δβ = k_M,y·M_P,y + k_V,β·e_β
@@ -13,7 +13,8 @@ action a ∈ [−1, 1]^A mapped so that k_t can never leave Table 2's bounds:
 
 * ``action_map="bounds"`` — two slopes: a = 0 ↦ k̂, a = −1 ↦ lower bound, a = +1 ↦ upper bound;
 * ``action_map="residual"`` (default) — k̂ + a·r·(half range), clipped to the bounds
-  (LEARNING.md: the full box learns far too slowly; r = 0.2 by default).
+  (docs/method.md §3.5: a narrower search than the full box; r = 0.2 here, 0.4 in configs/default.yaml,
+  whose range docs/learning.md, "Residual range", measures).
 
 Modes: ``fvfc`` (10 gains), ``mdrl`` (6 force/moment gains, k_V = 0), ``constant`` (no action
 channel is used: FVFC-CP with k̂ — a zero action gives exactly k̂; with k_V = 0 it is the old,
@@ -46,8 +47,8 @@ GAIN_LOW = torch.tensor([-1e-5, -1e-5, 0.0, -3.5e-2, -3.5e-2, -3.5e-2, -1e-2, -1
 GAIN_HIGH = torch.tensor([6e-5, 6e-5, 3e-5, 3.5e-2, 3.5e-2, 3.5e-2, 6e-2, 6e-2, 3e-2, 3e-2])
 _GAIN_LOW_NP, _GAIN_HIGH_NP = GAIN_LOW.numpy(), GAIN_HIGH.numpy()  # views of the same memory
 
-#: FVFC-CP gains k̂: the best common constant set of SIMULATOR.md's probe (re-measured by
-#: benchmarks/gain_search.py).
+#: FVFC-CP gains k̂: the best common constant set of the probe in docs/simulator.md, "The
+#: constant-controller probe" (re-measured by benchmarks/gain_search.py).
 DEFAULT_K_HAT = torch.tensor([1.4e-6, 1.4e-6, 6.0e-6, -0.017, -0.017, 0.031, 0.06, 0.06, 0.018, 0.018])
 
 #: fitrl's old "FBCC": FVFC-CP's force/moment compliance with k_V = 0 (no lateral cue off the chamfer);

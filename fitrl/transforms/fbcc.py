@@ -74,7 +74,8 @@ FBCC_HIGH = torch.tensor([6e-5, 6e-5, 3e-5, 3.5e-2, 3.5e-2, 3.5e-2, 6e-2, 6e-2, 
 FBCC_PRIOR = torch.tensor([1.4e-6, 1.4e-6, 6.0e-6, -0.017, -0.017, 0.031, 0.02, 0.02, 0.3e-3])
 
 #: Untuned fixed parameters: contact threshold (N, above the F/T noise and bias), nominal cup axial
-#: stiffness (N/m, SIMULATOR.md), peg circumradius (m) that bounds the feature estimate.
+#: stiffness (N/m, docs/simulator.md, "Suction cup and drive"), peg circumradius (m) that bounds the
+#: feature estimate.
 F_CONTACT = 0.3
 K_CUP_AXIAL = 5000.0
 PEG_RADIUS = 5e-3

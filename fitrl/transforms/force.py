@@ -1,4 +1,4 @@
-"""Force at the insertion point as a transform (paper Eqs. 4–5, reconstructed in METHOD.md §3).
+"""Force at the insertion point as a transform (paper Eqs. 4–5, reconstructed in docs/method.md §3.2).
 
 Per step: mean-filter the raw F/T reading over the last ``window`` control steps, remove the tool's
 weight (Eq. 4: F'_S), and transport the wrench from O_S to O_P, the centre of the peg's inserted

@@ -1,7 +1,7 @@
 """Pose-increment helpers shared by the controllers (FVFC, FBCC): per-step clamp and O_P → O_R transfer.
 
-A controller computes its pose increment at O_P (the centre of the peg's inserted region, METHOD.md
-§3); the robot moves the flange origin O_R (the cup pivot) ``l`` metres above O_P on the peg axis.
+A controller computes its pose increment at O_P (the centre of the peg's inserted region, docs/method.md
+§3.1); the robot moves the flange origin O_R (the cup pivot) ``l`` metres above O_P on the peg axis.
 
 Example:
     >>> import torch

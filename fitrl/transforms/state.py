@@ -4,7 +4,7 @@ s̄_t = [flange displacement (6), depth estimate (1), F_P, M_P (6), V_P (4), vis
 previous gains k_{t−1} (10), elapsed control steps (1)], each normalised (forces by the failure
 thresholds, vision by 60 px / 5°, gains and steps to [−1, 1] over Table 2's bounds and [0, T_max],
 proprioception by 0.5 mm / 5 mm / 0.5°). The elapsed steps are not in the paper's state: T_max
-ends an episode as a failure (METHOD.md §2), and a policy that cannot see the clock cannot tell a
+ends an episode as a failure (docs/method.md §2.2), and a policy that cannot see the clock cannot tell a
 slow insertion that will time out from one that will not (Pardo et al. 2018, *Time limits in
 reinforcement learning*); leave ``("robot", "steps_f")`` out of ``entries`` for the paper's state.
 Built as ``DTypeCastTransform`` (valid flag, step count → float) + ``CatTensors`` +

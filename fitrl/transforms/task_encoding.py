@@ -11,7 +11,7 @@ the paper's interleaved layout. Distillation removes the encoding again (Eq. 23,
 ``s_t = TC_j^{-1}(s̃_t)``), which is slicing off the last ``n`` entries of each frame.
 
 TorchRL has no transform that interleaves a one-hot per frame, so both are written here as
-:class:`torchrl.envs.Transform` subclasses (hand-written, as ARCHITECTURE.md asks):
+:class:`torchrl.envs.Transform` subclasses (hand-written, docs/method.md §3.7):
 
 * in a :class:`~torchrl.envs.TransformedEnv` they act on reset and step outputs and update the
   observation spec (so :func:`~torchrl.envs.utils.check_env_specs` passes);

@@ -1,6 +1,6 @@
 """Vision features V_P as a TorchRL transform, with the camera's noise, dropout and calibration bias.
 
-**[reconstructed]** (METHOD.md §3, Eq. 6; definitions in :mod:`fitrl.envs.vision`).
+**[reconstructed]** (docs/method.md §3.3, Eq. 6; definitions in :mod:`fitrl.envs.vision`).
 
 ``VisionFeatures`` reads ("privileged", "peg_pose") and "episode_seed" and writes
 

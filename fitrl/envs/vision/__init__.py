@@ -1,4 +1,4 @@
-"""Vision features V_P = [e_x px, e_y px, e_α °, e_β °] of the two side cameras (METHOD.md §3, Eq. 6).
+"""Vision features V_P = [e_x px, e_y px, e_α °, e_β °] of the two side cameras (docs/method.md §3.3, Eq. 6).
 
 **[reconstructed]**: the stored paper text lacks Eq. 6, so this is our definition.
 

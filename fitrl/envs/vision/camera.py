@@ -1,4 +1,4 @@
-"""Camera model: the two side cameras as pinholes, their names and their slots in V_P (METHOD.md §3, Eq. 6).
+"""Camera model: the two side cameras as pinholes, their names and their slots in V_P (docs/method.md §3.3, Eq. 6).
 
 cam1 at −y looks along +y (image right = world +x) and gives e_x and e_β; cam2 at +x looks along −x
 (image right = world +y) and gives e_y and e_α (:data:`FEATURE_INDEX`). :class:`PinholeCamera` is

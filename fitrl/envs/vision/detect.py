@@ -1,4 +1,4 @@
-"""Edge detection: the rendered path's OpenCV/numpy extraction of V_P (METHOD.md §3, Eq. 6) from one image.
+"""Edge detection: the rendered path's OpenCV/numpy extraction of V_P (docs/method.md §3.3, Eq. 6) from one image.
 
 Colour segmentation (orange peg, grey hole part, black background); the peg's silhouette edges
 (sub-pixel from the anti-aliasing coverage, fitted with ``cv2.fitLine``); the hole-top edge,

@@ -1,4 +1,4 @@
-"""Analytic path: V_P (METHOD.md §3, Eq. 6) by pinhole projection of the peg's and the hole's edge points.
+"""Analytic path: V_P (docs/method.md §3.3, Eq. 6) by pinhole projection of the peg's and the hole's edge points.
 
 :class:`AnalyticVision` projects the peg centre (the bottom centre, or the peg axis at the hole-mouth
 plane once the bottom is occluded), the hole-mouth centre and both axis directions from the pose,
