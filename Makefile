@@ -34,7 +34,7 @@ physics: $(STAMP)
 	$(BIN)/fitrl physics
 
 bench: $(STAMP)  # stdout: the JSON summary only (@: no echo); BENCH_ARGS=--quick for a plumbing check
-	@$(BIN)/python benchmarks/run_all.py $(BENCH_ARGS)
+	@$(BIN)/python -m benchmarks.perf.run_all $(BENCH_ARGS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache

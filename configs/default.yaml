@@ -33,7 +33,7 @@ env:
 controller:            # Eq. 14 (fitrl.transforms.controller)
   k_hat: null          # 10 gains; null: DEFAULT_K_HAT (FVFC-CP). mdrl uses k_hat[:6] and k_V = 0
   action_map: residual # residual | bounds
-  residual_fraction: 0.4  # a in [-1,1] spans k-hat +- 40 % of each half-range: k_Fz in [0, 1.2e-5] (benchmarks/oracle_schedule.py)
+  residual_fraction: 0.4  # a in [-1,1] spans k-hat +- 40 % of each half-range: k_Fz in [0, 1.2e-5] (benchmarks/studies/oracle_schedule.py)
 
 network:
   preset: default      # fitrl.models.networks.NETWORK_PRESETS: default | paper | tiny

@@ -3,26 +3,12 @@
 from __future__ import annotations
 
 import doctest
-import importlib.util
 import statistics
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
-BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _load(name: str):
-    spec = importlib.util.spec_from_file_location(name, BENCH / f"{name}.py")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod  # dataclasses look the module up by name
-    spec.loader.exec_module(mod)
-    return mod
-
-
-ab = _load("_ab")
+from benchmarks.perf import ab
 
 
 class FakeClock:

@@ -79,6 +79,6 @@ def test_make_bench_quick_prints_json_only(tmp_path):
 
 
 def test_run_all_rejects_unknown_flags():
-    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "run_all.py"), "--pairs", "3"],
+    r = subprocess.run([sys.executable, "-m", "benchmarks.perf.run_all", "--pairs", "3"],
                        capture_output=True, text=True, timeout=120, check=False)
     assert r.returncode == 2 and "unrecognized arguments: --pairs 3" in r.stderr and r.stdout == ""

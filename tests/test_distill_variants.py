@@ -1,14 +1,8 @@
 """benchmarks/distill_variants.py: bad input refused before any student is made."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "distill_variants.py"
-spec = importlib.util.spec_from_file_location("distill_variants_bench", SCRIPT)
-dv = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(dv)
+from benchmarks.reproduce import distill_variants as dv
 
 
 def test_rounds_parse():

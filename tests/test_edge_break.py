@@ -4,12 +4,12 @@ Straight descents at 50 µm per step (``fitrl physics``), ideal simulator (no va
 breaks: peg bottom edge rounded to 30 µm, hole edge (no chamfer) a 30 µm 45° chamfer.
 """
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
+from benchmarks.studies import scripted_g7
 from fitrl.cli import main
 from fitrl.envs.batch_sim import BatchSim
 from fitrl.envs.config import GeometryConfig, SimConfig
@@ -130,10 +130,7 @@ def test_no_chamfer_hole_shares_the_chamfered_model_layout():
 
 
 def _scripted():
-    spec = importlib.util.spec_from_file_location("scripted_g7", ROOT / "benchmarks" / "scripted_g7.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return scripted_g7
 
 
 def test_scripted_privileged_controller_inserts_g7_under_realistic_variation():

@@ -4,7 +4,6 @@ Straight aligned descents at 50 µm per step (``benchmarks/calibrate_groups.py``
 evaluation's interference force, mean raw F'_z at 1.5–4 mm depth), ideal simulator.
 """
 
-import importlib.util
 import json
 from dataclasses import replace
 from pathlib import Path
@@ -12,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from benchmarks.tools import calibrate_groups
 from fitrl.envs.config import EpisodeConfig, SimConfig
 from fitrl.envs.limits import ForceLimitCheck, axial_limit_applies, bottom_edge_depth, over_force_limit
 from fitrl.envs.tasks import (
@@ -30,14 +30,7 @@ RESULT = ROOT / "benchmarks" / "results" / "calibrate_groups.json"
 LIMITS = (2.0, 2.0, 5.0, 0.2, 0.2, 0.2)
 
 
-def _script():
-    spec = importlib.util.spec_from_file_location("calibrate_groups", ROOT / "benchmarks" / "calibrate_groups.py")
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-CAL = _script()
+CAL = calibrate_groups
 GROUPS = {t.name: t for t in batch_groups()}
 
 

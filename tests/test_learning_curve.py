@@ -2,16 +2,14 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 
+from benchmarks.reproduce import learning_curve as lc
+
 ROOT = Path(__file__).resolve().parents[1]
-spec = importlib.util.spec_from_file_location("learning_curve", ROOT / "benchmarks" / "learning_curve.py")
-lc = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(lc)
 
 
 def fake_run(path: Path, tasks: list[str], algo: str, seed: int, steps: list[int], rewards: dict[str, list[float]]):

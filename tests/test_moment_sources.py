@@ -1,17 +1,11 @@
 """benchmarks/moment_sources.py: the moment maxima are set at the landing (F_z times a lever of a few mm),
 a softer landing lowers them, and bad input is refused with the value."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "moment_sources.py"
-spec = importlib.util.spec_from_file_location("moment_bench", SCRIPT)
-ms = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(ms)
+from benchmarks.studies import moment_sources as ms
 
 TASKS = decompose_fit_range(FitRange())
 T3 = 2

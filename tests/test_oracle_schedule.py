@@ -1,14 +1,8 @@
 """benchmarks/oracle_schedule.py: its task selection and bad input refused before any episode runs."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "oracle_schedule.py"
-spec = importlib.util.spec_from_file_location("oracle_bench", SCRIPT)
-oracle = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(oracle)
+from benchmarks.studies import oracle_schedule as oracle
 
 
 def test_task_sets_and_names_combine_without_repeats():

@@ -340,11 +340,7 @@ def test_evaluation_on_ray_equals_local_for_the_same_seeds(tmp_path, local_ray, 
 # ------------------------------------------------------------------------------ the projection in docs/ray.md
 def test_projection_puts_the_bottleneck_where_collection_and_updates_take_equal_time(tmp_path):
     """benchmarks/ray_collection.py: W* workers collect a round in exactly the time its updates take."""
-    import importlib.util
-
-    spec = importlib.util.spec_from_file_location("ray_collection_bench", REPO / "benchmarks" / "ray_collection.py")
-    bench = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bench)
+    from benchmarks.perf import ray_collection as bench
     learner = tmp_path / "learner.json"
     learner.write_text(json.dumps({"default_threads1": {"mtsac": {"ms_per_update": 20.0}},
                                    "paper_threads2": {"mtsac": {"ms_per_update": 200.0}}}))

@@ -1,16 +1,10 @@
 """benchmarks/schedule_on_actor.py: the swap replaces only k_F,z, by depth, and bad input is refused."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 import torch
 from tensordict import TensorDict
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "schedule_on_actor.py"
-spec = importlib.util.spec_from_file_location("swap_bench", SCRIPT)
-swap = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(swap)
+from benchmarks.studies import schedule_on_actor as swap
 
 
 def test_only_k_fz_is_replaced_soft_above_and_stiff_below_the_switch():

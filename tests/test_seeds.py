@@ -1,14 +1,8 @@
 """benchmarks/seeds.py: the per-seed summary and bad input refused before any work starts."""
 
-import importlib.util
-from pathlib import Path
-
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "seeds.py"
-spec = importlib.util.spec_from_file_location("seeds_bench", SCRIPT)
-seeds = importlib.util.module_from_spec(spec)
-spec.loader.exec_module(seeds)
+from benchmarks.reproduce import seeds
 
 
 def test_summary_counts_seeds_meeting_the_target_on_every_task():

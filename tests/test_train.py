@@ -323,8 +323,7 @@ def test_gain_profile_benchmark_reads_a_run(tiny_run, monkeypatch):
 
     from fitrl.transforms.controller import GAIN_HIGH, GAIN_LOW, GAIN_NAMES
 
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
-    import gain_profile
+    from benchmarks.studies import gain_profile
 
     kz = GAIN_NAMES.index("k_Fz")
     seen = []  # (live, depth_mm, a_Fz) per policy call, recorded from what the benchmark's policy sees
@@ -434,10 +433,7 @@ def test_the_untrained_start_is_not_kept_as_best(tmp_path):
 def test_gain_profile_runs_batch_groups_only_for_task_agnostic_actors(tiny_run):
     """A multi-task actor needs a task id, which a batch group of Table 6 does not have: refused, naming
     the tasks it can run."""
-    import sys
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
-    import gain_profile
+    from benchmarks.studies import gain_profile
 
     run, _ = tiny_run
     with pytest.raises(SystemExit, match=r"--task 'G7': expected one of \['T1', 'T2'"):

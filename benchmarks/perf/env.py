@@ -14,7 +14,7 @@
     ``ratio_fitrl_agent_vs_batch`` at that N.
 
 For each N every side is built once, then the sides run in alternating short blocks
-(``benchmarks/_ab.py``: one warm-up round discarded, then ``--pairs`` rounds of one block per side,
+(``benchmarks/perf/ab.py``: one warm-up round discarded, then ``--pairs`` rounds of one block per side,
 ``--seconds`` of measurement per side split over them). A side's rate is the median over the blocks
 (``sides``: median, IQR, mean, each block); a ratio (a / b, a' / b, a / c, a' / a) is taken per round
 and reported as its median and IQR (``ratios``). The flat keys of each row (``fitrl``,
@@ -33,7 +33,7 @@ and its breakdown (``transform_breakdown_composed``).
 
 Peak memory per env: RSS growth of a fresh process per env slot.
 
-Usage: python benchmarks/bench_env.py [--sizes 1,8,32] [--seconds 5] [--pairs 10] [--result PATH]
+Usage: python -m benchmarks.perf.env [--sizes 1,8,32] [--seconds 5] [--pairs 10] [--result PATH]
 
 Writes the JSON (with its ``provenance``) to ``benchmarks/results/bench_env.json`` unless ``--result``
 says otherwise (``-``: no file) and prints it.
@@ -49,7 +49,6 @@ import sys
 import time
 from collections import defaultdict
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any
 
 import mujoco
@@ -62,10 +61,10 @@ from fitrl.envs import FitRange, PegInHoleEnv, Task, decompose_fit_range
 from fitrl.envs.batch_sim import BatchSim, default_threads
 from fitrl.envs.config import SimConfig
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _ab import for_seconds, interleave, spread  # benchmarks/_ab.py, beside this script
+from benchmarks import RESULTS
+from benchmarks.perf.ab import for_seconds, interleave, spread
 
-RESULT = Path(__file__).resolve().parent / "results" / "bench_env.json"
+RESULT = RESULTS / "bench_env.json"
 
 # aligned starts, so every variant steps the same physics: straight descents into T1..T4
 TASKS = [Task(t.name, t.fit, max_offset=0.0, max_tilt_deg=0.0) for t in decompose_fit_range(FitRange())]

@@ -11,7 +11,7 @@ Optional (``--variants``): ``mtsac_pergroup`` (the previous path: per-task sub-g
 stacked per-task vector) and ``mtsac_sum`` (MTSACLoss, plain summed backward, no PCGrad).
 
 All sides are built once in one process, warmed up (``--warmup`` updates each), then run in
-alternating blocks (``benchmarks/_ab.py``: ``sac mtsac sac mtsac …``, one warm-up pair discarded, then
+alternating blocks (``benchmarks/perf/ab.py``: ``sac mtsac sac mtsac …``, one warm-up pair discarded, then
 ``--pairs`` pairs, ``--iters`` measured updates per side split over them). Threads: ``--threads``
 (default 1, as ``fitrl train`` runs with ``threads: 1``).
 
@@ -23,9 +23,9 @@ the blocks), the per-pair ratio of updates/s ``mtsac / sac`` (``ratio_median``, 
 writes it with its ``provenance`` to ``benchmarks/results/learner_<preset>_threads<N>[_variants].json``
 (``--result PATH``; ``-``: no file). Example::
 
-    python benchmarks/bench_learner.py --preset default
-    python benchmarks/bench_learner.py --preset paper --threads 2 --iters 40
-    python benchmarks/bench_learner.py --extractor lstm --lstm-hidden 128 --batch-per-task 256
+    python -m benchmarks.perf.learner --preset default
+    python -m benchmarks.perf.learner --preset paper --threads 2 --iters 40
+    python -m benchmarks.perf.learner --extractor lstm --lstm-hidden 128 --batch-per-task 256
 """
 
 from __future__ import annotations
@@ -33,9 +33,7 @@ from __future__ import annotations
 import argparse
 import copy
 import math
-import sys
 import warnings
-from pathlib import Path
 
 import torch
 from tensordict import TensorDict
@@ -47,10 +45,9 @@ from fitrl.losses import MTSACLoss, pcgrad_backward
 from fitrl.models.networks import NETWORK_PRESETS, make_actor, make_qvalue
 from fitrl.training.update import SACUpdater
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _ab import interleave, repeat, spread  # benchmarks/_ab.py, beside this script
+from benchmarks import RESULTS
+from benchmarks.perf.ab import interleave, repeat, spread
 
-RESULTS = Path(__file__).resolve().parent / "results"
 
 warnings.filterwarnings("ignore")
 

@@ -5,7 +5,7 @@ analytic vision, realistic variation) and the default actor (after warm-up: LSTM
 step) stepped by (a) the in-process ``torchrl.collectors.Collector`` (``local``), (b) TorchRL's
 synchronous RayCollector with 1 worker stepping all 8 slots (``ray1``) and (c) with 2 workers of 4
 slots each (``ray2``), for each ``frames_per_env`` k of ``--frames-per-env`` (a batch is N x k
-transitions). All sides are built once, then run in interleaved blocks (``benchmarks/_ab.py``), so
+transitions). All sides are built once, then run in interleaved blocks (``benchmarks/perf/ab.py``), so
 the machine's drifts hit every side alike; rates are env steps (transitions) per second.
 
 (2) Per-worker overheads, in ms: ``ray.init`` of a local cluster; building the collector (actor
@@ -23,7 +23,7 @@ same ``--eval-trials`` seeded episodes per task. A Ray run collects other episod
 run of its seed (each worker has its own env seed), so the difference of the mean successes is
 compared with the seed-to-seed spread (``diff_se``: pooled run-to-run sd x sqrt(2 / seeds)).
 
-Usage: python benchmarks/ray_collection.py [--frames-per-env 2,16] [--batches 6] [--pairs 3]
+Usage: python -m benchmarks.perf.ray_collection [--frames-per-env 2,16] [--batches 6] [--pairs 3]
        [--train-steps 2000] [--eval-trials 20] [--seeds 0,1] [--result PATH]
 
 Writes ``benchmarks/results/ray_collection.json`` (with its ``provenance``) unless ``--result`` says
@@ -37,7 +37,6 @@ import logging
 import math
 import os
 import resource
-import sys
 import tempfile
 import time
 from functools import partial
@@ -55,11 +54,11 @@ from fitrl.common.validate import check_int
 from fitrl.training.config import load_config
 from fitrl.training.factory import collection_envs, make_env, make_networks, make_task_setup
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _ab import interleave, repeat, spread  # benchmarks/_ab.py, beside this script
+from benchmarks import RESULTS
+from benchmarks.perf.ab import interleave, repeat, spread
 
-RESULT = Path(__file__).resolve().parent / "results" / "ray_collection.json"
-LEARNER = Path(__file__).resolve().parent / "results" / "learner.json"  # bench_learner.py: ms per update
+RESULT = RESULTS / "ray_collection.json"
+LEARNER = RESULTS / "learner.json"  # bench_learner.py: ms per update
 N_SLOTS = 8
 
 

@@ -1,6 +1,6 @@
 """``make bench``: env-throughput and learner-update benchmarks, one JSON summary with the ratios
 against their baselines (raw mujoco.batch loop, ParallelEnv, TorchRL SACLoss). Within each benchmark
-the sides are built once and timed in alternating blocks (``benchmarks/_ab.py``), so every ratio is
+the sides are built once and timed in alternating blocks (``benchmarks/perf/ab.py``), so every ratio is
 the median of per-pair ratios, with its inter-quartile range (``ratio_spreads``). Each benchmark runs
 in its own process (clean thread state).
 
@@ -22,15 +22,14 @@ import json
 import subprocess
 import sys
 import time
-from pathlib import Path
 
+from benchmarks import RESULTS
 from fitrl.common.provenance import write_and_print
 
-HERE = Path(__file__).resolve().parent
-RESULT = HERE / "results" / "bench_all.json"
+RESULT = RESULTS / "bench_all.json"
 
 PRESETS = ("default", "paper")
-#: per mode: bench_env.py arguments; bench_learner.py arguments per preset; learner thread counts
+#: per mode: perf.env arguments; perf.learner arguments per preset; learner thread counts
 FULL = {
     "env": ["--sizes", "1,8,32", "--seconds", "5", "--pairs", "10"],
     "learner": {"default": ["--iters", "200", "--pairs", "10"], "paper": ["--iters", "40", "--pairs", "10"]},
@@ -45,8 +44,9 @@ QUICK = {
 
 
 def run(script: str, *args: str) -> tuple[dict, float]:
-    """The JSON a benchmark script prints (its ``--result -`` mode) and its wall-clock seconds."""
-    cmd = [sys.executable, str(HERE / script), *args, "--result", "-"]  # the parts go into bench_all.json
+    """The JSON a benchmark module ``benchmarks.perf.<script>`` prints (its ``--result -`` mode) and its
+    wall-clock seconds."""
+    cmd = [sys.executable, "-m", f"benchmarks.perf.{script}", *args, "--result", "-"]  # the parts go into bench_all.json
     print(f"[run_all] {script} {' '.join(args)}", file=sys.stderr, flush=True)
     t0 = time.perf_counter()
     out = subprocess.check_output(cmd, text=True)
@@ -95,12 +95,12 @@ def main(argv: list[str] | None = None) -> None:
     mode = QUICK if args.quick else FULL
     t0 = time.perf_counter()
     wall = {}
-    env, wall["env"] = run("bench_env.py", *mode["env"])
+    env, wall["env"] = run("env", *mode["env"])
     learner = {}
     for threads in mode["threads"]:
         for p in PRESETS:  # threads 1 (fitrl train's) under the preset's name, others suffixed
             label = p if threads == 1 else f"{p}_threads{threads}"
-            learner[label], wall[f"learner_{label}"] = run("bench_learner.py", "--preset", p, "--threads",
+            learner[label], wall[f"learner_{label}"] = run("learner", "--preset", p, "--threads",
                                                            str(threads), *mode["learner"][p])
     ratios, spreads = summarise(env, learner)
     wall["total"] = round(time.perf_counter() - t0, 1)

@@ -15,8 +15,8 @@ parallel schedule also gets ``idle_estimate_s``: its jobs replayed on ``jobs`` f
 priority order with each job lasting its measured CPU seconds (every job is single-threaded and
 CPU-bound); for ``jobs1`` the estimate is its CPU seconds.
 
-    python benchmarks/run_schedules.py                        # quick config, the three schedules
-    python benchmarks/run_schedules.py --schedules jobs1,jobs2 --out benchmarks/results/run_schedules.json
+    python -m benchmarks.perf.run_schedules                        # quick config, the three schedules
+    python -m benchmarks.perf.run_schedules --schedules jobs1,jobs2 --out benchmarks/results/run_schedules.json
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ import time
 from pathlib import Path
 
 from fitrl.common.provenance import write_and_print
+from benchmarks import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 SCHEDULES = {"jobs1": (1, "critical_path"), "jobs2": (2, "critical_path"), "jobs2-stages": (2, "stages")}
 
 

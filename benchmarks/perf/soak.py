@@ -23,8 +23,8 @@ every task buffer was full, the RSS there, and the growth after it::
 there (TorchRL's ``CSVLogger`` keeps one handle per scalar CSV, plus its hparams text; a scalar's first
 value, e.g. a task's first finished episode, opens one). Examples::
 
-    python benchmarks/soak.py                                   # 300k steps, 4 x 25k buffers (~20 min, 1 core)
-    python benchmarks/soak.py --steps 30000 --capacity 2500 --result /tmp/soak_check.json   # a quick check
+    python -m benchmarks.perf.soak                                   # 300k steps, 4 x 25k buffers (~20 min, 1 core)
+    python -m benchmarks.perf.soak --steps 30000 --capacity 2500 --result /tmp/soak_check.json   # a quick check
 """
 
 from __future__ import annotations
@@ -42,8 +42,8 @@ os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 from fitrl.common.provenance import write_and_print  # noqa: E402
 from fitrl.common.validate import check_int, check_number  # noqa: E402
+from benchmarks import RESULTS
 
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def proc_memory() -> dict[str, float]:

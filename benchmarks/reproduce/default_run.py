@@ -5,9 +5,9 @@ writes ``benchmarks/results/default_run.json``: the success table per method and
 (from the run's ``eval/results.json``), the mean max forces, the wall-clock and peak RSS per stage
 (``stages.json``), and the whole run's wall-clock and CPU % (user + sys over wall, 200 % = both cores).
 
-    python benchmarks/default_run.py                      # the default config, ~40-60 min on 2 cores
-    python benchmarks/default_run.py --config quick --out benchmarks/results/quick_run.json
-    python benchmarks/default_run.py --runs-dir runs/bench --report-to docs   # + docs/default_run_report.md
+    python -m benchmarks.reproduce.default_run                      # the default config, ~40-60 min on 2 cores
+    python -m benchmarks.reproduce.default_run --config quick --out benchmarks/results/quick_run.json
+    python -m benchmarks.reproduce.default_run --runs-dir runs/bench --report-to docs   # + docs/default_run_report.md
 
 ``--report-to DIR`` copies the run's ``report/report.md`` (Tables 3–6 beside the paper's, figures) to
 ``DIR/default_run_report.md`` under a header naming this command, its commit and the JSON, and its
@@ -28,8 +28,8 @@ import time
 from pathlib import Path
 
 from fitrl.common.provenance import write_result
+from benchmarks import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def _cells(rows: list[dict], key: str) -> dict[str, dict[str, dict]]:

@@ -11,8 +11,8 @@ Writes ``benchmarks/results/distill_variants.json``: per variant the success per
 its mean over T1–T4 and over G1–G8, the distillation summary (samples, epochs, DAgger episodes), with
 the command, commit, date and cores.
 
-    python benchmarks/distill_variants.py runs/default/mtrl                 # R = 0 and 1, 100 episodes per cell
-    python benchmarks/distill_variants.py runs/quick/mtrl --trials 5 --result -
+    python -m benchmarks.reproduce.distill_variants runs/default/mtrl                 # R = 0 and 1, 100 episodes per cell
+    python -m benchmarks.reproduce.distill_variants runs/quick/mtrl --trials 5 --result -
 """
 
 from __future__ import annotations
@@ -25,9 +25,11 @@ from pathlib import Path
 from fitrl.common.jobs import Job, run_jobs
 from fitrl.common.provenance import write_and_print
 from fitrl.common.validate import check_int
+from benchmarks import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
-EVAL_SEED = 777  # as benchmarks/seeds.py: never a training or distillation seed here
+MODULE = "benchmarks.reproduce.distill_variants"  # this script; its jobs rerun it as python -m MODULE
+
+EVAL_SEED = 777  # as benchmarks/reproduce/seeds.py: never a training or distillation seed here
 
 
 def evaluate_student(student: Path, trials: int, seed: int, out: Path) -> dict:
@@ -105,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
                                              "--seed", str(args.distill_seed), "--json"),
                             log=out_root / f"distill-{r}.log"))
             deps = (f"distill-{r}",)
-        jobs.append(Job(f"eval-{r}", (sys.executable, __file__, "--trials", str(args.trials), "--eval-seed",
+        jobs.append(Job(f"eval-{r}", (sys.executable, "-m", MODULE, "--trials", str(args.trials), "--eval-seed",
                                       str(args.eval_seed), "--eval-one", str(student), str(out_root / f"eval-{r}.json")),
                         deps=deps, log=out_root / f"eval-{r}.log"))
     run_jobs(jobs, max_parallel=args.jobs, echo=lambda m: print(m, file=sys.stderr))

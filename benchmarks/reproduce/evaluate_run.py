@@ -4,7 +4,7 @@
 commit, date and cores, so a number quoted from a run folder (which ``runs/`` does not keep) has a
 source. The method is read from the run's ``actor_meta.json`` unless given.
 
-    python benchmarks/evaluate_run.py runs/default/mtrl --trials 50 --seed 12345 --result benchmarks/results/x.json
+    python -m benchmarks.reproduce.evaluate_run runs/default/mtrl --trials 50 --seed 12345 --result benchmarks/results/x.json
 """
 
 from __future__ import annotations
@@ -30,7 +30,8 @@ def main(argv: list[str] | None = None) -> int:
     check_int("--trials", args.trials, lo=1)
     from fitrl.envs.variation import VariationConfig
     from fitrl.evaluation.evaluate import RUN_METHOD, evaluate_method
-    from fitrl.models.saved_actor import policy_tasks, read_meta
+    from fitrl.episodes import policy_tasks
+    from fitrl.models.saved_actor import read_meta
 
     meta = read_meta(args.run_dir)
     method = args.method or RUN_METHOD[meta["algo"]]

@@ -16,10 +16,10 @@ success vs. steps, the mean over seeds with a min-max band (paper Fig. 7).
 
 Examples::
 
-    python benchmarks/learning_curve.py --config quick --seeds 0
-    python benchmarks/learning_curve.py --config default --seeds 0,1,2 --strl total_steps=50000
-    python benchmarks/learning_curve.py --runs runs/a runs/b          # analyse existing runs only
-    python benchmarks/learning_curve.py --compare-mtsac runs/m0 runs/m1 --compare-strl runs/s-T*-s0
+    python -m benchmarks.reproduce.learning_curve --config quick --seeds 0
+    python -m benchmarks.reproduce.learning_curve --config default --seeds 0,1,2 --strl total_steps=50000
+    python -m benchmarks.reproduce.learning_curve --runs runs/a runs/b          # analyse existing runs only
+    python -m benchmarks.reproduce.learning_curve --compare-mtsac runs/m0 runs/m1 --compare-strl runs/s-T*-s0
 
 ``--compare-mtsac/--compare-strl`` (paper §4.2, Fig. 7) print instead::
 
@@ -54,8 +54,8 @@ from pathlib import Path
 import numpy as np
 
 from fitrl.common.provenance import write_and_print
+from benchmarks import RESULTS
 
-RESULTS = Path(__file__).resolve().parent / "results"
 
 
 def read_curve(run_dir: str | Path) -> list[dict]:

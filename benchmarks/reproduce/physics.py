@@ -4,19 +4,19 @@ Writes ``benchmarks/results/physics.json``: the aligned descents at every fit am
 ``fitrl physics`` set (interference force linear in |f|, clearance without side force) and the
 0.3 mm-offset descents (stopped on the top face), the same rows as ``fitrl physics --json``.
 
-    python benchmarks/physics.py
+    python -m benchmarks.reproduce.physics
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from fitrl.common.provenance import write_and_print
 from fitrl.evaluation.physics_check import run_physics_check
+from benchmarks import RESULTS
 
-RESULT = Path(__file__).resolve().parent / "results" / "physics.json"
+RESULT = RESULTS / "physics.json"
 FITS_MM = [0.005, 0.02, 0.04, -0.005, -0.01, -0.02, -0.03, -0.04]
 
 

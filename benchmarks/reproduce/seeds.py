@@ -29,10 +29,10 @@ both choices sit side by side in one runs folder.
 An evaluation whose JSON is already there with the same trials, evaluation seed, checkpoint and cells
 is reused, so adding seeds re-evaluates only the new ones.
 
-    python benchmarks/seeds.py --config default --seeds 5 --jobs 2          # ~1 h per 2 seeds on 2 cores
-    python benchmarks/seeds.py --config default --seeds 3 --distill --groups   # + the student on G1-G8
-    python benchmarks/seeds.py --config default --seeds 5 --distill --groups --sweep-points 9 --dr
-    python benchmarks/seeds.py --config quick --seeds 2 --trials 10 --result -   # a plumbing check
+    python -m benchmarks.reproduce.seeds --config default --seeds 5 --jobs 2          # ~1 h per 2 seeds on 2 cores
+    python -m benchmarks.reproduce.seeds --config default --seeds 3 --distill --groups   # + the student on G1-G8
+    python -m benchmarks.reproduce.seeds --config default --seeds 5 --distill --groups --sweep-points 9 --dr
+    python -m benchmarks.reproduce.seeds --config quick --seeds 2 --trials 10 --result -   # a plumbing check
 """
 
 from __future__ import annotations
@@ -46,8 +46,10 @@ from fitrl.common.jobs import Job, run_jobs
 from fitrl.common.provenance import write_and_print
 from fitrl.common.validate import check_int, check_number
 from fitrl.evaluation.force_metrics import FORCE_METRICS, force_means
+from benchmarks import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
+MODULE = "benchmarks.reproduce.seeds"  # this script; its eval jobs rerun it as python -m MODULE
+
 EVAL_SEED = 777  # never a training seed here: training uses seed k and its derived streams
 
 
@@ -85,7 +87,8 @@ def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str,
     from fitrl.envs.tasks import fit_sweep
     from fitrl.envs.variation import VariationConfig
     from fitrl.evaluation.evaluate import evaluate_method
-    from fitrl.models.saved_actor import policy_tasks, read_meta
+    from fitrl.episodes import policy_tasks
+    from fitrl.models.saved_actor import read_meta
 
     meta = read_meta(run_dir)
     tasks = policy_tasks(meta, "train" if meta.get("task_encoding") else "eval")
@@ -260,7 +263,7 @@ def main(argv: list[str] | None = None) -> int:
         params = eval_params(args.trials, args.eval_seed, which, groups, sweep)
         if not deps and reusable(out, params, run):
             return  # evaluated in an earlier call with the same settings
-        jobs.append(Job(name, _py(__file__, "--which", which, *(["--eval-groups"] if groups else []),
+        jobs.append(Job(name, _py("-m", MODULE, "--which", which, *(["--eval-groups"] if groups else []),
                                   "--eval-sweep", str(sweep), "--eval-one", str(run), method, str(args.trials),
                                   str(args.eval_seed), str(out)), deps=deps, log=root / f"{name}.log"))
 

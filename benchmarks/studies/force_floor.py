@@ -13,7 +13,7 @@ Both under ``legacy`` (the F/T model before: σ 0.05 N / 2.5e-3 Nm, tare ±0.1 N
 SI-65-5, the default). Prints JSON and writes it with its provenance to
 ``benchmarks/results/force_floor.json`` (``--result PATH``; ``-``: no file).
 
-Usage: python benchmarks/force_floor.py
+Usage: python -m benchmarks.studies.force_floor
 """
 
 from __future__ import annotations
@@ -21,21 +21,21 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import asdict
-from pathlib import Path
 
 import numpy as np
 import torch
 from torchrl.envs import TransformedEnv
 
-from fitrl.collectors.rollout import episode_seed, run_episodes
+from fitrl.episodes.rollout import episode_seed, run_episodes
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, PegInHoleEnv, VariationConfig, decompose_fit_range
 from fitrl.envs.variation import FT_SENSOR, LEGACY_FT
 from fitrl.evaluation.evaluate import evaluate_method, select_tasks
 from fitrl.report import paper_numbers as P
 from fitrl.transforms.force import InsertionPointForce
+from benchmarks import RESULTS
 
-RESULT = Path(__file__).resolve().parent / "results" / "force_floor.json"
+RESULT = RESULTS / "force_floor.json"
 AXES = ("x", "y", "z")
 
 

@@ -5,30 +5,30 @@ depth (``("privileged", "depth")``, which the policy does not see); a task-agnos
 DR) also runs on a batch group of Table 6 (``--task G7``); separately for the episodes that
 succeed and for each failure kind. With dz = dz_ref + k_F,z F_z (Eq. 8, dz_ref = −50 µm per step) a
 peg held back settles at F_z* = −dz_ref / k_F,z, so the printed ``equilibrium_force_n`` says whether a
-stuck peg would stay under the 5 N limit (``benchmarks/oracle_schedule.py``: 1.2e-5 at the rim → 4.2 N,
+stuck peg would stay under the 5 N limit (``benchmarks/studies/oracle_schedule.py``: 1.2e-5 at the rim → 4.2 N,
 then 0 inside, reaches 100 % on every subtask). Prints one JSON object and writes it with its
 ``provenance`` to ``benchmarks/results/gain_profile_<run>_<which>_<task>.json`` (``--result PATH``;
 ``-``: no file). Example::
 
-    python benchmarks/gain_profile.py --run runs/default/mtrl --which best --task T1 --episodes 40
+    python -m benchmarks.studies.gain_profile --run runs/default/mtrl --which best --task T1 --episodes 40
 """
 
 from __future__ import annotations
 
 import argparse
 import re
-from pathlib import Path
 
 import numpy as np
 import torch
 
-from fitrl.collectors.rollout import rollout_steps
+from fitrl.episodes.rollout import rollout_steps
 from fitrl.envs.peg_env import FAILURE_CODES
-from fitrl.models.saved_actor import actor_policy, controller_from_meta, load_actor, make_policy_env, policy_tasks
+from fitrl.episodes import actor_policy, controller_from_meta, make_policy_env, policy_tasks
+from fitrl.models.saved_actor import load_actor
 from fitrl.transforms.controller import GAIN_NAMES
 from fitrl.common.provenance import write_and_print
+from benchmarks import RESULTS
 
-RESULTS = Path(__file__).resolve().parent / "results"
 
 KFZ = GAIN_NAMES.index("k_Fz")
 DEPTH_BINS_MM = (-1.0, 0.0, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 3.0, 5.1)

@@ -10,7 +10,7 @@ successful episodes, averaged over the cells):
   learner reaches (``controller.residual_fraction`` 0.4 around k̂): k_M,x,y, k_M,z, k_V,α,β, k_F,x,y.
 * ``fbcc_gains``: the tuned FBCC with one part of its law switched off or set to FVFC-CP's gains:
   k_C = 0 (no contact-feature walk), d_ins at its lower bound, k_F,x,y, k_F,z or k_M at k̂.
-* ``landing``: the two-phase k_F,z schedule of ``benchmarks/oracle_schedule.py`` on the robot's depth
+* ``landing``: the two-phase k_F,z schedule of ``benchmarks/studies/oracle_schedule.py`` on the robot's depth
   estimate (``entry`` until ``switch_mm``, 0 below), every other gain at k̂; the entry gain from k̂ up
   to 2e-5 m/N (1.2e-5 is the top of the residual range; above it needs ``residual_fraction`` 1.0).
   Success also on G6 and G7 (Table 6), whose targets bound how soft the landing may be.
@@ -27,36 +27,34 @@ Every row uses the same episodes (``--seed``, the seed tables' 777 by default). 
 
 written with its provenance to ``benchmarks/results/moment_sources.json`` (``--result PATH``; ``-``: no file).
 
-    python benchmarks/moment_sources.py --trials 100 --run runs/default-mtsac-s0-.../student-buffer
+    python -m benchmarks.studies.moment_sources --trials 100 --run runs/default-mtsac-s0-.../student-buffer
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from dataclasses import asdict
-from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
 import torch
 
-from fitrl.collectors.rollout import FILTERED_KEY, episode_seed, evaluate_tasks, rollout_steps, zero_policy
+from fitrl.episodes.rollout import FILTERED_KEY, episode_seed, evaluate_tasks, rollout_steps, zero_policy
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
 from fitrl.envs.tasks import Task, batch_groups
 from fitrl.evaluation.force_metrics import force_means
-from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env, task_agnostic_problems
+from fitrl.episodes import actor_policy, make_policy_env
+from fitrl.models.saved_actor import load_actor, task_agnostic_problems
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_NAMES, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_LOW
 from fitrl.transforms.methods import tuned_gains
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from oracle_schedule import DEPTH_KEYS, schedule_policy  # benchmarks/oracle_schedule.py, beside this script
+from benchmarks import RESULTS
+from benchmarks.studies.oracle_schedule import DEPTH_KEYS, schedule_policy
 
-RESULTS = Path(__file__).resolve().parent / "results"
 G = {n: i for i, n in enumerate(GAIN_NAMES)}
 F = {n: i for i, n in enumerate(FBCC_GAIN_NAMES)}
 

@@ -20,14 +20,13 @@ Written with its ``provenance`` to ``benchmarks/results/oracle_schedule.json`` (
 ``oracle_schedule_observed.json``; groups add ``_groups``, a list ``_G6-G7``, ``--switch-mm 0.8``
 ``_switch0.8``, a variation other than realistic ``_<variation>``; ``--result PATH``, ``-``: no file).
 
-Usage: python benchmarks/oracle_schedule.py --trials 50 [--depth observed] [--tasks groups]
+Usage: python -m benchmarks.studies.oracle_schedule --trials 50 [--depth observed] [--tasks groups]
 """
 
 from __future__ import annotations
 
 import argparse
 import time
-from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -38,11 +37,11 @@ from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
 from fitrl.envs.config import EpisodeConfig
 from fitrl.envs.tasks import Task, batch_groups, fit_sweep
 from fitrl.envs.peg_env import FAILURE_CODES
-from fitrl.collectors.rollout import evaluate_tasks, zero_policy
+from fitrl.episodes.rollout import evaluate_tasks, zero_policy
 from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
 from fitrl.common.provenance import write_and_print
+from benchmarks import RESULTS
 
-RESULTS = Path(__file__).resolve().parent / "results"
 
 KFZ = GAIN_NAMES.index("k_Fz")
 
@@ -128,7 +127,7 @@ def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: 
 
 def select_tasks(spec: str) -> list[Task]:
     """A comma list of task sets and names: ``subtasks`` (T1–T4 of the default fit range), ``groups``
-    (G1–G8 of Table 6), ``sweep`` (9 fits over the trained range, as ``benchmarks/seeds.py
+    (G1–G8 of Table 6), ``sweep`` (9 fits over the trained range, as ``benchmarks/reproduce/seeds.py
     --sweep-points 9``) or single names such as ``G6``; e.g. ``subtasks,groups,sweep`` or ``G6,G7``."""
     fr = FitRange()
     sets = {"subtasks": decompose_fit_range(fr), "groups": batch_groups(), "sweep": fit_sweep(fr.low, fr.high, 9)}

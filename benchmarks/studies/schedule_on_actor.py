@@ -1,7 +1,7 @@
 """Does the training reward tell the robust k_F,z schedule from the learned one? A swap on a learned actor.
 
 A task-agnostic actor (a student or DR) runs as trained, and again with only its k_F,z replaced by
-the bang-bang schedule of ``benchmarks/oracle_schedule.py`` on the robot's depth estimate (1.2e-5 m/N,
+the bang-bang schedule of ``benchmarks/studies/oracle_schedule.py`` on the robot's depth estimate (1.2e-5 m/N,
 soft, until ``--switch-mm``, then 0), its nine other gains its own. Both play the same episodes
 (``--seed``, the seed tables' 777 by default) on T1–T4, under the actor's own episode geometry and
 reward, and on Table 6's G6 and G7. If the swap costs (almost) no Eq. 15 reward on T1–T4 while it
@@ -18,31 +18,29 @@ Prints JSON::
 written with its provenance to ``benchmarks/results/schedule_on_actor.json`` (``--result PATH``; ``-``:
 no file).
 
-    python benchmarks/schedule_on_actor.py --run RUNS/seed0/student-buffer --run RUNS/seed1/student-buffer
+    python -m benchmarks.studies.schedule_on_actor --run RUNS/seed0/student-buffer --run RUNS/seed1/student-buffer
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 from typing import Callable
 
 import torch
 
-from fitrl.collectors.rollout import evaluate_tasks
+from fitrl.episodes.rollout import evaluate_tasks
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import VariationConfig
 from fitrl.envs.config import EpisodeConfig
-from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env, task_agnostic_problems
+from fitrl.episodes import actor_policy, make_policy_env
+from fitrl.models.saved_actor import load_actor, task_agnostic_problems
 from fitrl.transforms.controller import DEFAULT_K_HAT
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import oracle_schedule  # benchmarks/oracle_schedule.py, beside this script
-from oracle_schedule import DEPTH_KEYS, KFZ, select_tasks
+from benchmarks import RESULTS
+from benchmarks.studies import oracle_schedule
+from benchmarks.studies.oracle_schedule import DEPTH_KEYS, KFZ, select_tasks
 
-RESULTS = Path(__file__).resolve().parent / "results"
 TASKS = "subtasks,G6,G7"
 
 

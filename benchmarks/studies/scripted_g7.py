@@ -23,8 +23,8 @@ Also written: the same G7 episodes with mathematically sharp edges (``g7_sharp_e
 no-chamfer straight descents at 0 / 0.02 / 0.05 mm offset with and without edge breaks
 (``no_chamfer_descents``, rows of ``fitrl physics --json``).
 
-    python benchmarks/scripted_g7.py                    # G1–G8, 50 episodes each
-    python benchmarks/scripted_g7.py --groups G7 --trials 8 --result -
+    python -m benchmarks.studies.scripted_g7                    # G1–G8, 50 episodes each
+    python -m benchmarks.studies.scripted_g7 --groups G7 --trials 8 --result -
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
@@ -40,7 +39,7 @@ import torch
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from fitrl.collectors.rollout import evaluate_tasks
+from fitrl.episodes.rollout import evaluate_tasks
 from fitrl.common.provenance import write_and_print
 from fitrl.envs.config import GeometryConfig, SimConfig
 from fitrl.envs.peg_env import PegInHoleEnv
@@ -48,8 +47,9 @@ from fitrl.envs.tasks import Task, batch_groups
 from fitrl.envs.variation import VariationConfig
 from fitrl.evaluation.physics_check import descent_config, run_physics_check
 from fitrl.transforms.force import InsertionPointForce
+from benchmarks import RESULTS
 
-RESULT = Path(__file__).resolve().parent / "results" / "scripted_g7.json"
+RESULT = RESULTS / "scripted_g7.json"
 GROUPS = ("G1", "G2", "G3", "G4", "G5", "G6", "G7", "G8")
 
 

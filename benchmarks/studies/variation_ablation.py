@@ -1,12 +1,12 @@
 """What does each realistic-variation factor do to the constant-gain controllers? (issue: realistic variation)
 
-For FVFC-CP (k̂, or ``--gains-json`` from benchmarks/gain_search.py) and FBCC: success, max forces
+For FVFC-CP (k̂, or ``--gains-json`` from benchmarks/tools/gain_search.py) and FBCC: success, max forces
 and steps per subtask with ``variation: none``, ``realistic``, and one factor at a time; plus the
 interference-force spread across parts (mean, min, max of the per-episode F_z once inserted) per
 interference subtask under ``realistic``. Prints JSON and writes it with its ``provenance`` to
 ``benchmarks/results/variation_ablation.json`` (``--result PATH``; ``-``: no file).
 
-Usage: python benchmarks/variation_ablation.py --trials 50
+Usage: python -m benchmarks.studies.variation_ablation --trials 50
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from pathlib import Path
 
 import numpy as np
 import torch
@@ -24,8 +23,9 @@ from fitrl.envs.variation import FACTORS
 from fitrl.evaluation.evaluate import evaluate_method
 from fitrl.transforms.controller import GAIN_NAMES
 from fitrl.common.provenance import write_and_print
+from benchmarks import RESULTS
 
-RESULT = Path(__file__).resolve().parent / "results" / "variation_ablation.json"
+RESULT = RESULTS / "variation_ablation.json"
 
 
 def main() -> None:

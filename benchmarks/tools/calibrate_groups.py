@@ -6,7 +6,7 @@ range), G7 2.57 N (hole without chamfer), G8 4.90 N (deformed peg). For each gro
 the one parameter that makes the simulated interference force match: the fit amount f of G3–G7 (G7 on
 the no-chamfer hole with its edge break), the radial bulge of G8's peg at G8's fixed fit
 (``fitrl.envs.tasks.G8_FIT``). The measurement is the one the evaluation reports
-(:func:`fitrl.collectors.rollout.run_episodes`: mean raw F'_z while the true depth is in 1.5–4 mm) on a
+(:func:`fitrl.episodes.rollout.run_episodes`: mean raw F'_z while the true depth is in 1.5–4 mm) on a
 straight aligned descent at the episode's insertion speed (|Δz_ref| = 50 µm per step, Table 2), ideal
 simulator (no variation), the default episode (:class:`fitrl.envs.config.EpisodeConfig`: success depth,
 start gap, failure limits as the env applies them, :mod:`fitrl.envs.limits`).
@@ -26,9 +26,9 @@ Also written, as the evidence the docs quote:
 * ``episode_geometry``: straight aligned descents of T1–T4 (and the old 5 mm depth) to success, against
   ``EpisodeConfig.min_steps()`` (docs/episode_geometry.md).
 
-    python benchmarks/calibrate_groups.py                           # all groups + evidence, ~2 min on 2 cores
-    python benchmarks/calibrate_groups.py --groups G4,G6 --result -
-    python benchmarks/calibrate_groups.py --target G6=20             # ValueError: outside the model's range
+    python -m benchmarks.tools.calibrate_groups                           # all groups + evidence, ~2 min on 2 cores
+    python -m benchmarks.tools.calibrate_groups --groups G4,G6 --result -
+    python -m benchmarks.tools.calibrate_groups --target G6=20             # ValueError: outside the model's range
 """
 
 from __future__ import annotations
@@ -39,14 +39,13 @@ import sys
 import time
 from collections.abc import Sequence
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from fitrl.collectors.rollout import rollout_steps, run_episodes
+from fitrl.episodes.rollout import rollout_steps, run_episodes
 from fitrl.common.provenance import write_and_print
 from fitrl.envs.config import EpisodeConfig, SimConfig
 from fitrl.envs.limits import bottom_edge_depth
@@ -55,8 +54,9 @@ from fitrl.envs.tasks import FitRange, Task, batch_groups, decompose_fit_range
 from fitrl.envs.variation import VariationConfig
 from fitrl.evaluation.physics_check import linear_fit, run_physics_check
 from fitrl.transforms.force import InsertionPointForce
+from benchmarks import RESULTS
 
-RESULT = Path(__file__).resolve().parent / "results" / "calibrate_groups.json"
+RESULT = RESULTS / "calibrate_groups.json"
 
 #: Paper Table 6, "Fit type (interference force)" (N).
 TABLE6_FORCE_N = {"G3": 2.67, "G4": 0.92, "G5": 3.03, "G6": 5.18, "G7": 2.57, "G8": 4.90}
@@ -268,7 +268,7 @@ def realistic_rule_contrast(trials: int, seed: int = 7) -> dict:
     """G3, G5, G6, G8 from the episode's random starts (±0.3 mm, ±0.5°) under the realistic variation,
     driven by FVFC-CP with a stiff axial channel (``DEFAULT_K_HAT`` with k_F,z = 1e-6 m/N: it stalls only
     at 50 N, so G6's 5.2 N cannot stop it), under the rule and under a strict axial bound."""
-    from fitrl.collectors.rollout import evaluate_tasks, zero_policy
+    from fitrl.episodes.rollout import evaluate_tasks, zero_policy
     from fitrl.transforms.agent_env import make_agent_env
     from fitrl.transforms.controller import DEFAULT_K_HAT, FVFCController
 

@@ -23,8 +23,8 @@ Writes ``benchmarks/results/gain_search_<method>_<variation>[_ground_truth].json
 the budget to ``configs/gains/<method>.yaml`` (FBCC; FVFC-CP's k̂ stays in code as the MTRL prior).
 
 Usage:
-    python benchmarks/gain_search.py --method fbcc --sets 96 --trials 8 --refine-trials 50 --write-gains
-    python benchmarks/gain_search.py --method fvfc-cp --sets 96 --trials 8 --refine-trials 50
+    python -m benchmarks.tools.gain_search --method fbcc --sets 96 --trials 8 --refine-trials 50 --write-gains
+    python -m benchmarks.tools.gain_search --method fvfc-cp --sets 96 --trials 8 --refine-trials 50
 """
 
 from __future__ import annotations
@@ -37,7 +37,7 @@ import numpy as np
 import torch
 import yaml
 
-from fitrl.collectors.rollout import episode_seed, run_episodes, zero_policy
+from fitrl.episodes.rollout import episode_seed, run_episodes, zero_policy
 from fitrl.common.io import write_text_atomic
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
@@ -45,8 +45,8 @@ from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_FBCC, DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_HIGH, FBCC_LOW, FBCC_PRIOR, FBCCController
 from fitrl.transforms.methods import gains_file
+from benchmarks import RESULTS
 
-RESULTS = Path(__file__).resolve().parent / "results"
 
 #: per method: gain names, box, prior, reference sets (name -> (controller kind, gains))
 SPACES = {
@@ -112,8 +112,8 @@ def write_gains_file(method: str, best: dict, budget: dict, args, result: Path) 
            "search": {**budget, "variation": args.variation, "vision": args.vision, "seed": args.seed,
                       "final_per_task": best["per_task"], "result": str(result.relative_to(RESULTS.parent.parent))
                       if result.is_relative_to(RESULTS.parent.parent) else str(result)}}
-    head = (f"# {method} gains tuned by benchmarks/gain_search.py (loaded by fitrl.transforms.methods.tuned_gains).\n"
-            f"# Re-tune: python benchmarks/gain_search.py --method {method} --write-gains (see its docstring).\n")
+    head = (f"# {method} gains tuned by benchmarks/tools/gain_search.py (loaded by fitrl.transforms.methods.tuned_gains).\n"
+            f"# Re-tune: python -m benchmarks.tools.gain_search --method {method} --write-gains (see its docstring).\n")
     write_text_atomic(path, head + yaml.safe_dump(doc, sort_keys=False))
     return path
 

@@ -1,5 +1,5 @@
-# fbcc gains tuned by benchmarks/gain_search.py (loaded by fitrl.transforms.methods.tuned_gains).
-# Re-tune: python benchmarks/gain_search.py --method fbcc --write-gains (see its docstring).
+# fbcc gains tuned by benchmarks/tools/gain_search.py (loaded by fitrl.transforms.methods.tuned_gains).
+# Re-tune: python -m benchmarks.tools.gain_search --method fbcc --write-gains (see its docstring).
 method: fbcc
 gains:
   k_Fx: 5.7304330987300954e-05

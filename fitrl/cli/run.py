@@ -261,7 +261,7 @@ ORDERS = ("critical_path", "stages")
 def pipeline_jobs(cfg: DictConfig, order: str = "critical_path") -> list[PipelineJob]:
     """The job graph of ``fitrl run`` in priority order (the runner starts ready jobs in list order).
 
-    ``critical_path`` (the default; benchmarks/run_schedules.py measures the orders): MTRL, its
+    ``critical_path`` (the default; benchmarks/perf/run_schedules.py measures the orders): MTRL, its
     distillation and the student's evaluation first, the other trainings beside them, then the short
     independent jobs (physics, the constant baselines' evaluation) where a core is free.
     ``stages``: the sequential stage order.

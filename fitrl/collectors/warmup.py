@@ -6,7 +6,7 @@ the commanded descent Δz_ref = −50 µm per step against k_F,z·F_z settles at
 5 N limit, while the inside of an interference fit wants k_F,z ≈ 0 (a_Fz = −1) to finish within T_max.
 On the flange-height depth estimate (the robot's, in s̄_t), the rule "a_Fz = +1 until the estimate
 reads 0.8 mm, −1 after" succeeds in 100 % of the episodes on all four subtasks; a switch at 0.6 or
-1.0 mm in 82–100 %, at 0.2 or 1.5 mm in 28–100 % (``benchmarks/oracle_schedule.py --depth observed``,
+1.0 mm in 82–100 %, at 0.2 or 1.5 mm in 28–100 % (``benchmarks/studies/oracle_schedule.py --depth observed``,
 50 episodes per subtask; the estimate includes the cup's compression, so it reads ~0.6 mm while the
 peg still sits on the rim).
 

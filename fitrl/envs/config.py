@@ -165,7 +165,7 @@ class EpisodeConfig:
     (50 µm a step, k_F,z = 0): fitrl's aligned T4 descent must take ≤ 80.1 steps and its T2 descent
     (the cup compresses under the interference force) ≤ 81.0 (FVFC-MTRL-PD's means). The largest
     travel start_gap + H that meets both is 3.8 mm (76 / 81 steps, measured by
-    ``benchmarks/calibrate_groups.py``); PD's T4 steps with its ≤ 0.2 N clearance F_z bound it below
+    ``benchmarks/tools/calibrate_groups.py``); PD's T4 steps with its ≤ 0.2 N clearance F_z bound it below
     by 3.52 mm. The start gap stays 0.2 mm (it clears the lowest corner of a peg tilted 0.6° about x
     and y, 74 µm, plus the robot's ±50 µm z offset), so H = 3.6 mm.
     ``rim_depth`` and ``force_filter_window`` are the failure limit's rule (:mod:`fitrl.envs.limits`).

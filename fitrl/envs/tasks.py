@@ -132,7 +132,7 @@ TABLE6_INTERFERENCE_FORCE = {"G3": 2.67, "G4": 0.92, "G5": 3.03, "G6": 5.18, "G7
 
 #: Fit amounts (m) calibrated so that a straight aligned descent at 50 µm per step gives Table 6's
 #: interference force (the evaluation's measure: mean raw F'_z at 1.5–4 mm depth) on the current model,
-#: within 0.4 % (``benchmarks/calibrate_groups.py`` → ``benchmarks/results/calibrate_groups.json``;
+#: within 0.4 % (``benchmarks/tools/calibrate_groups.py`` → ``benchmarks/results/calibrate_groups.json``;
 #: the interference force is linear in |f|: 71.1 N/mm·|f| + 0.44 N there). G4 is the light group
 #: (0.92 N, like T2's ≈ 1 N), G6 lies beyond the trained range (−0.0665 < −0.04 mm), G7 is on the
 #: no-chamfer hole (its 30 µm edge break).

@@ -14,7 +14,7 @@ several actions: :class:`~fitrl.losses.MTSACLoss` computes ``enc(s)`` once per c
 ``Q(s, a_t)`` and ``Q(s, ã)`` (same math, less work).
 
 ``NETWORK_PRESETS`` holds the named sizes (incl. the mini-batch per task) measured with
-``benchmarks/bench_learner.py``.
+``benchmarks/perf/learner.py``.
 """
 
 from __future__ import annotations
@@ -42,7 +42,7 @@ __all__ = [
 EXTRACTORS = ("lstm", "mlp")
 
 #: Named network sizes. ``batch_per_task`` is the mini-batch drawn from each task's buffer per update
-#: (paper: 256). Measured with benchmarks/bench_learner.py (4 tasks, obs (5, 40), action 10, 2 CPU
+#: (paper: 256). Measured with benchmarks/perf/learner.py (4 tasks, obs (5, 40), action 10, 2 CPU
 #: cores, MTSACLoss.task_gradients + PCGrad + Adam + SoftUpdate, ms per update, 2026-12-15):
 #: ``default`` (2-layer LSTM-32, heads 128x128, 4x64) ≈ 24 ms with 1 thread (TorchRL SACLoss on the same
 #: nets and batch: 24 ms), within the ≤ 40 ms budget while keeping the paper's 2-layer LSTM; ``paper``

@@ -42,7 +42,7 @@ stalling at |Δz_ref|/k_F,z, and no gain schedule.
 Gains (constant, :data:`FBCC_GAIN_NAMES`): k_F,x, k_F,y, k_F,z (m/N), k_M,x,y,z (rad/Nm), k_C,x, k_C,y
 (1: fraction of the estimated offset corrected per step) and the phase depth d_ins (m). Bounds (:data:`FBCC_LOW`, :data:`FBCC_HIGH`): the force/moment gains keep Table 2's, k_C
 the vision gains' k_V,x,y range, d_ins 0.05–1 mm. Tuned values come from ``configs/gains/fbcc.yaml``
-(:func:`fitrl.transforms.methods.tuned_gains`), written by ``benchmarks/gain_search.py --method fbcc``.
+(:func:`fitrl.transforms.methods.tuned_gains`), written by ``benchmarks/tools/gain_search.py --method fbcc``.
 
 Example:
     >>> import torch

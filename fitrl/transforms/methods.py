@@ -5,7 +5,7 @@ Constant-gain baselines need no training: ``fvfc-cp`` (the FVFC with constant ga
 ``configs/gains/fbcc.yaml``). Learned methods load their actor from a run folder
 (:mod:`fitrl.models.saved_actor`).
 
-Tuned gains: ``configs/gains/<baseline>.yaml`` (written by ``benchmarks/gain_search.py --method
+Tuned gains: ``configs/gains/<baseline>.yaml`` (written by ``benchmarks/tools/gain_search.py --method
 <baseline> --write-gains``) holds ``gains: {name: value}`` and the search budget that produced them
 (``search: {evaluated_sets, trials_per_set, ...}``). Found like the training configs:
 ``$FITRL_CONFIG_DIR``, else the repository's ``configs/``, else the copy shipped in the wheel.
@@ -57,7 +57,7 @@ def load_gains_file(baseline: str) -> dict:
     path = gains_file(baseline)
     if not path.is_file():
         raise FileNotFoundError(f"baseline={baseline!r} has no tuned gains file {path}: write it with "
-                                f"python benchmarks/gain_search.py --method {baseline} --write-gains")
+                                f"python -m benchmarks.tools.gain_search --method {baseline} --write-gains")
     data = yaml.safe_load(path.read_text())
     names = TUNED_BASELINES[baseline]
     gains = data.get("gains") if isinstance(data, dict) else None
