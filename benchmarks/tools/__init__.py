@@ -1,2 +1,3 @@
 """Tools that write data the package reads: ``gain_search --write-gains`` writes ``configs/gains/*.yaml``;
-``calibrate_groups`` measures the batch-group fits of Table 6."""
+``calibrate_groups`` measures the batch-group fits of Table 6; ``results_doc`` writes ``docs/results.md`` from the
+result JSONs."""

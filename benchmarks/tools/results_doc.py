@@ -1,0 +1,240 @@
+"""Write ``docs/results.md`` from the result JSONs under ``benchmarks/results/`` (so the page cannot drift).
+
+Tables: the default run (``default_run.json``: success per method beside the paper's Table 3 mean,
+control steps, wall-clock and memory per stage), every default-run result side by side, the seed table
+(``seeds_default_l2.json``: per seed teacher, student, groups, fit sweep, DR, PD − DR, forces), every
+seed table side by side (``seeds_*.json``), and the observed-depth oracle schedule
+(``oracle_schedule_observed*_switch*.json``). Each table names its file and the commit and date of that
+file's ``provenance``. ``tests/test_results_doc.py`` checks that the committed page is what this writes.
+
+Usage:
+    python -m benchmarks.tools.results_doc            # writes docs/results.md
+    python -m benchmarks.tools.results_doc --check    # exit 1 if docs/results.md is stale
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any
+
+from benchmarks import RESULTS, ROOT
+from fitrl.report.paper_numbers import TABLE3
+
+__all__ = ["DOC", "main", "render"]
+
+#: the page this script writes
+DOC: Path = ROOT / "docs" / "results.md"
+DEFAULT_RUN = "default_run.json"
+SEED_TABLE = "seeds_default_l2.json"
+SUBTASKS = ("T1", "T2", "T3", "T4")
+GROUPS = tuple(f"G{i}" for i in range(1, 9))
+#: (key in default_run.json, label) in the order of the paper's Table 3
+METHODS = (("fbcc", "FBCC (tuned constant gains)"), ("mdrl", "MDRL (FVFC with k_V = 0)"),
+           ("fvfc-cp", "FVFC-CP (k̂)"), ("dr", "DR (domain randomisation)"),
+           ("fvfc-mtrl", "FVFC-MTRL (teacher)"), ("fvfc-mtrl-pd", "FVFC-MTRL-PD (student)"))
+
+
+def _load(results: Path, name: str) -> dict[str, Any]:
+    f = results / name
+    if not f.is_file():
+        raise FileNotFoundError(f"{f}: result file missing (results_doc needs it; re-run its benchmark)")
+    return json.loads(f.read_text())
+
+
+def pct(x: float | None) -> str:
+    """0.9775 → ``97.75 %``, 1.0 → ``100 %``; None → ``–``."""
+    if x is None:
+        return "–"
+    s = f"{100 * x:.2f}".rstrip("0").rstrip(".")
+    return f"{'0' if s in ('', '-0') else s} %"
+
+
+def pts(x: float) -> str:
+    """A success difference in percentage points with its sign: −0.0825 → ``−8.25``."""
+    s = f"{100 * abs(x):.2f}".rstrip("0").rstrip(".")
+    return ("−" if x < 0 and s != "0" else "+") + s
+
+
+def ints(values: Iterable[float]) -> str:
+    """Success rates as whole percents joined by `` / ``."""
+    return " / ".join(f"{100 * v:.0f}" for v in values)
+
+
+def source(name: str, d: dict[str, Any]) -> str:
+    """``file`` (commit, date): the citation every table carries."""
+    p = d.get("provenance", {})
+    return f"`benchmarks/results/{name}` (commit `{p.get('commit', '?')[:7]}`, {p.get('date', '?')[:10]})"
+
+
+def table(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return out + [""]
+
+
+def _span(values: Sequence[float]) -> str:
+    return f"{100 * min(values):.0f}–{100 * max(values):.0f} %" if values else "–"
+
+
+def default_run(results: Path) -> list[str]:
+    d = _load(results, DEFAULT_RUN)
+    sub, groups, p = d["subtasks"], d["groups"], d["provenance"]
+    out = ["## The default run (`make run`)", "",
+           f"{source(DEFAULT_RUN, d)}: `{p['command']}`; {p['cores']['usable']} cores, torch {p['torch']}, "
+           f"torchrl {p['torchrl']}, MuJoCo {p['mujoco']}. Config `{d['config']}`"
+           f"{' ' + ' '.join(d['overrides']) if d['overrides'] else ''}; {d['trials_per_cell']} trials per cell, "
+           f"{d['variation']} variation, evaluation seed {d['eval_seed']}. One run is one seed.", "",
+           f"Wall-clock **{d['wall_clock_s'] / 60:.1f} min** at {d['cpu_percent']:.0f} % CPU, peak RSS "
+           f"{d['peak_rss_mib_children']:.0f} MiB.", ""]
+    rows = []
+    for key, label in METHODS:
+        g = groups.get(key)
+        rows.append([label, *(pct(sub[key][t]["success_rate"]) for t in SUBTASKS),
+                     pct(g["mean_success"]) if g else "–", pct(g["cells"]["G7"]["success_rate"]) if g else "–",
+                     f"{TABLE3[key][4][1]:g} %" if key in TABLE3 else "–"])
+    out += ["Success rate per subtask (E1–E4 = T1–T4), over the Table 6 groups, and the paper's real-robot "
+            "Table 3 mean:", ""]
+    out += table(["method", *SUBTASKS, "G1–G8 mean", "G7 (no chamfer)", "paper T1–T4 mean"], rows)
+    pd = groups["fvfc-mtrl-pd"]["cells"]
+    out += ["The student per group, and its mean control steps per subtask:", ""]
+    out += table(["", *GROUPS], [["FVFC-MTRL-PD", *(pct(pd[g]["success_rate"]) for g in GROUPS)]])
+    out += table(["", *SUBTASKS], [["mean steps", *(f"{sub['fvfc-mtrl-pd'][t]['mean_steps']:.1f}" for t in SUBTASKS)]])
+    out += ["Per stage (stages run as parallel jobs where independent):", ""]
+    out += table(["stage", "seconds", "peak RSS (MiB)"],
+                 [[k, f"{s['seconds']:.1f}", f"{s['peak_rss_mib']:.0f}"] for k, s in d["stages"].items()])
+    return out
+
+
+def default_runs(results: Path) -> list[str]:
+    rows = []
+    for f in sorted(results.glob("default_run*.json")):
+        d = json.loads(f.read_text())
+        pd = d["subtasks"]["fvfc-mtrl-pd"]
+        g = d.get("groups", {}).get("fvfc-mtrl-pd")
+        rows.append([source(f.name, d), " ".join(d.get("overrides", [])) or "–", f"{d['wall_clock_s'] / 60:.1f} min",
+                     f"{d['cpu_percent']:.0f} %", ints(pd[t]["success_rate"] for t in SUBTASKS),
+                     pct(g["mean_success"]) if g else "–"])
+    return (["## Every default-run result", "",
+             "Each run is one `fitrl run --config default` on a 2-core machine; runs at other commits trained "
+             "other code (see `CHANGELOG.md`).", ""]
+            + table(["file", "overrides", "wall-clock", "CPU", "student T1 / T2 / T3 / T4", "student G1–G8 mean"],
+                    rows))
+
+
+def seed_table(results: Path) -> list[str]:
+    d = _load(results, SEED_TABLE)
+    seeds, p = d["seeds"], d["provenance"]
+    out = ["## Seeds: the seed table", "",
+           f"{source(SEED_TABLE, d)}: `{p['command']}`. {d['trials_per_task']} fresh episodes per cell, "
+           f"evaluation seed {d['eval_seed']}, the `{d['which']}` actor of each run; target {pct(d['target'])}.", ""]
+    rows = []
+    for s, r in seeds.items():
+        sweep = r["student_sweep"]
+        low = min(sweep, key=sweep.get)
+        where = f" ({low[1:].replace('-', '−')} mm)" if sweep[low] < d["target"] else ""
+        rows.append([s, ints(r["teacher"][t] for t in SUBTASKS), ints(r["student"][t] for t in SUBTASKS),
+                     ints(r["student_groups"][g] for g in GROUPS), pct(sweep[low]) + where,
+                     ints(r["dr_groups"][g] for g in GROUPS)])
+    out += table(["seed", "teacher T1 / T2 / T3 / T4", "student T1 / T2 / T3 / T4", "student G1 … G8",
+                  "student fit sweep, lowest point", "DR G1 … G8"], rows)
+    sets = {"teacher": "teacher, T1–T4", "student": "student, T1–T4", "student_groups": "student, G1–G8",
+            "student_sweep": "student, fit sweep", "dr_groups": "DR, G1–G8", "dr_sweep": "DR, fit sweep"}
+    summary = [(label, d[k]) for k, label in sets.items()]
+    out += ["Seeds meeting the target on every cell of a set:", ""]
+    out += table(["set", "seeds meeting the target", "lowest cell over seeds"],
+                 [[k, f"{v['n_meeting_target']} of {v['n_seeds']}",
+                   f"{pct(min(v['min'].values()))} ({min(v['min'], key=v['min'].get).replace('-', '−')})"]
+                  for k, v in summary])
+    pdr, f = d["pd_minus_dr"], d["forces"]
+    out += [f"PD − DR (student minus DR, percentage points) and the force maxima ({f['metric']}; cells "
+            f"{', '.join(f['cells'])}):", ""]
+    rows = [[s, pts(pdr["groups"]["per_seed"][s]["mean"]), pts(pdr["sweep"]["per_seed"][s]["mean"]),
+             *(f"{f['per_seed'][s][m]['lateral_n']:.3f}" for m in ("fvfc-mtrl-pd", "dr", "fvfc-cp", "fbcc")),
+             *(f"{f['per_seed'][s][m]['moment_nm']:.4f}" for m in ("fvfc-mtrl-pd", "fbcc"))] for s in seeds]
+    rows.append(["mean", pts(pdr["groups"]["mean"]), pts(pdr["sweep"]["mean"]), *["–"] * 6])
+    out += table(["seed", "PD − DR, G1–G8", "PD − DR, sweep", "lateral N: PD", "DR", "FVFC-CP", "FBCC",
+                  "moment N·m: PD", "FBCC"], rows)
+    return out
+
+
+def seed_tables(results: Path) -> list[str]:
+    rows = []
+    for f in sorted(results.glob("seeds_*.json")):
+        d = json.loads(f.read_text())
+        seeds = d["seeds"]
+
+        def over(key: str, cells: Sequence[str] | None = None) -> str:
+            vals = [r[key][c] for r in seeds.values() if key in r for c in (cells or r[key])]
+            return _span(vals)
+
+        def met(key: str) -> str:
+            return f"{d[key]['n_meeting_target']} / {d[key]['n_seeds']}" if key in d else "–"
+
+        sweep_low = [min(r["student_sweep"].values()) for r in seeds.values() if "student_sweep" in r]
+        rows.append([source(f.name, d), " ".join(d.get("overrides", [])) or "–", len(seeds), met("teacher"),
+                     met("student"), over("student_groups", ["G6"]), over("student_groups", ["G7"]),
+                     pct(min(sweep_low)) if sweep_low else "–",
+                     pts(d["pd_minus_dr"]["groups"]["mean"]) if "pd_minus_dr" in d else "–"])
+    return (["## Every seed table side by side", "",
+             "`seeds meeting`: seeds whose teacher (or student) reaches the target on all of T1–T4. G6 / G7: the "
+             "students' range over seeds. Overrides are `key=value` over `configs/default.yaml` at that commit.", ""]
+            + table(["file", "overrides", "seeds", "teachers meeting", "students meeting", "student G6",
+                     "student G7", "student sweep lowest", "PD − DR, G1–G8 mean"], rows))
+
+
+def oracle(results: Path) -> list[str]:
+    files = sorted(results.glob("oracle_schedule_observed*_switch*.json"))
+    rows = []
+    for f in files:
+        d = json.loads(f.read_text())
+        for s in d["settings"]:
+            per = s["per_task"]
+            rows.append([source(f.name, d), f"{s['switch_mm']:g}", d["trials"],
+                         *(pct(per[c]["success"]) if c in per else "–" for c in (*SUBTASKS, *GROUPS)),
+                         pct(min((v["success"] for k, v in per.items() if k.startswith("f")), default=None))
+                         if any(k.startswith("f") for k in per) else "–"])
+    return (["## A fixed k_F,z schedule on the robot's own depth estimate", "",
+             "`python -m benchmarks.studies.oracle_schedule --depth observed`: k_F,z at 1.2e-5 until the switch "
+             "depth, 0 after, every other gain at k̂ — no learning; how far the benchmark's targets are reachable.",
+             ""]
+            + table(["file", "switch (mm)", "trials", *SUBTASKS, *GROUPS, "sweep lowest"], rows))
+
+
+def render(results: Path = RESULTS) -> str:
+    """The whole page, from the JSONs in ``results``."""
+    lines = ["# Results", "",
+             "<!-- generated by `python -m benchmarks.tools.results_doc` from benchmarks/results/*.json; "
+             "do not edit by hand -->", "",
+             "Every number below is read from a result JSON under `benchmarks/results/`, written by a committed "
+             "script with its command, commit, date and cores (`\"provenance\"`). Success is the fraction of "
+             "episodes that reach the success depth; the groups G1–G8 are the paper's Table 6 batches; the fit "
+             "sweep plays fits over [−0.04, +0.04] mm. Commands are quoted as each file recorded them (the scripts now run "
+             "as `python -m benchmarks.<kind>.<name>`). What was tried and why: `docs/learning.md`.", ""]
+    for part in (default_run, default_runs, seed_table, seed_tables, oracle):
+        lines += part(results)
+    return "\n".join(lines).rstrip("\n") + "\n"
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="write docs/results.md from benchmarks/results/*.json")
+    p.add_argument("--results", type=Path, default=RESULTS, help="folder of result JSONs")
+    p.add_argument("--out", type=Path, default=DOC)
+    p.add_argument("--check", action="store_true", help="exit 1 if --out differs from what would be written")
+    args = p.parse_args(argv)
+    text = render(args.results)
+    if args.check:
+        if not args.out.is_file() or args.out.read_text() != text:
+            print(f"{args.out} is stale: run python -m benchmarks.tools.results_doc", file=sys.stderr)
+            return 1
+        return 0
+    args.out.write_text(text)
+    print(args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

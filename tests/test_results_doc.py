@@ -1,0 +1,52 @@
+"""docs/results.md is exactly what benchmarks/tools/results_doc.py writes from the committed result JSONs."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from benchmarks import RESULTS
+from benchmarks.tools import results_doc
+
+
+def test_committed_page_is_regenerated_exactly() -> None:
+    assert results_doc.DOC.read_text() == results_doc.render(RESULTS), (
+        "docs/results.md is stale: run python -m benchmarks.tools.results_doc")
+    assert results_doc.main(["--check"]) == 0
+
+
+def test_page_follows_the_json(tmp_path: Path) -> None:
+    for name in (results_doc.DEFAULT_RUN, results_doc.SEED_TABLE):
+        shutil.copy(RESULTS / name, tmp_path / name)
+    run = json.loads((tmp_path / results_doc.DEFAULT_RUN).read_text())
+    run["subtasks"]["fvfc-mtrl-pd"]["T3"]["success_rate"] = 0.4325
+    run["provenance"]["commit"] = "abcdef0123456789"
+    (tmp_path / results_doc.DEFAULT_RUN).write_text(json.dumps(run))
+    page = results_doc.render(tmp_path)
+    student = next(line for line in page.splitlines() if line.startswith("| FVFC-MTRL-PD (student) |"))
+    assert student.split(" | ")[3] == "43.25 %"
+    assert "`benchmarks/results/default_run.json` (commit `abcdef0`" in page
+    out = tmp_path / "results.md"
+    assert results_doc.main(["--results", str(tmp_path), "--out", str(out), "--check"]) == 1   # not written yet
+    assert results_doc.main(["--results", str(tmp_path), "--out", str(out)]) == 0
+    assert results_doc.main(["--results", str(tmp_path), "--out", str(out), "--check"]) == 0
+    assert out.read_text() == page
+
+
+def test_missing_result_file_is_named(tmp_path: Path) -> None:
+    with pytest.raises(FileNotFoundError, match="default_run.json"):
+        results_doc.render(tmp_path)
+
+
+@pytest.mark.parametrize("x, text", [(0.9775, "97.75 %"), (1.0, "100 %"), (0.0, "0 %"), (0.07500000000000001, "7.5 %"),
+                                     (None, "–")])
+def test_percent_format(x: float | None, text: str) -> None:
+    assert results_doc.pct(x) == text
+
+
+@pytest.mark.parametrize("x, text", [(-0.08250000000000002, "−8.25"), (0.01, "+1"), (0.0, "+0"), (-1e-9, "+0")])
+def test_points_format(x: float, text: str) -> None:
+    assert results_doc.pts(x) == text
