@@ -1,4 +1,4 @@
-# A quick end-to-end run (<= 5 min on 2 CPU cores): the default MTSAC setup (4 tasks, default
+# A quick end-to-end run, sized for minutes on 2 CPU cores: the default MTSAC setup (4 tasks, default
 # network, PCGrad, realistic variation, analytic vision) on a short budget, with warm-up, updates,
 # evaluations, checkpoints, CSV and offline wandb logs. Not long enough to learn much.
 total_steps: 4000

@@ -1,4 +1,4 @@
-# CI config: a few hundred steps in seconds (tests/test_train.py). Exercises MTSAC with PCGrad,
+# CI config: a few hundred steps (tests/test_train.py). Exercises MTSAC with PCGrad,
 # parallel collection, warm-up, evaluation, checkpoints; no wandb.
 tasks: [T1, T2]
 total_steps: 240

@@ -17,7 +17,7 @@ baselines:               # learned baselines (DR gets the MTRL env-step budget u
     enabled: true
     # one task: the same 256 samples per update as MTRL's 4 x 64, half the updates (time budget)
     overrides: [network.batch_per_task=256, utd=0.25]
-  mdrl:                  # paired as in the paper: T1 policy for interference, T4 for clearance
+  mdrl:                  # paired as in the paper: T1 policy for interference, T4 for clearance (docs/method.md §4)
     enabled: true
     tasks: [T1, T4]
     # Budget: each MDRL run collects MTRL's env steps (total_steps comes from train.config and
@@ -29,16 +29,16 @@ baselines:               # learned baselines (DR gets the MTRL env-step budget u
     tasks: [T1, T2, T3, T4]
     overrides: []
 
-distill:                 # multi-teacher policy distillation (fitrl distill)
-  epochs: 60
+distill:                 # multi-teacher policy distillation (fitrl distill; docs/method.md §6)
+  epochs: 60             # most epochs (early stopping on the held-out KL ends sooner)
   batch_size: 512
   lr: 1.0e-3
-  patience: 8
+  patience: 8            # epochs without a better held-out KL before stopping
   dagger_rounds: 0       # the paper's stage III: distil from the teachers' replay buffers only (no new interaction); >= 1: DAgger rounds
   dagger_episodes: 25
   max_samples: null
 
-evaluate:                # paper protocol: 50 trials per cell, same seeded episodes for every method
+evaluate:                # paper protocol (docs/method.md §7): 50 trials per cell, same seeded episodes for every method
   trials: 50
   seed: 12345            # a seed set that training's model selection never saw
   vision: analytic

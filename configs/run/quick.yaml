@@ -1,4 +1,4 @@
-# Every stage on small numbers (<= 5 min on 2 cores): checks that every artefact is produced, not
+# Every stage on small numbers, sized for minutes on 2 cores: checks that every artefact is produced, not
 # that the policy is good.
 name: quick
 jobs: 2                  # as make run: MTRL, the baselines and the evaluation parts as parallel processes
