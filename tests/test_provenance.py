@@ -26,9 +26,9 @@ def _in_git_checkout() -> bool:
 
 
 def test_keys_and_values():
-    p = provenance(["benchmarks/bench_env.py", "--sizes", "1,8", "--note", "two words"])
+    p = provenance(["scripts/x.py", "--sizes", "1,8", "--note", "two words"])
     assert set(p) == KEYS
-    assert p["command"] == "python benchmarks/bench_env.py --sizes 1,8 --note 'two words'"
+    assert p["command"] == "python scripts/x.py --sizes 1,8 --note 'two words'"
     date = dt.datetime.fromisoformat(p["date"])
     assert date.utcoffset() == dt.timedelta(0)
     assert p["cores"]["total"] == os.cpu_count()
@@ -38,9 +38,27 @@ def test_keys_and_values():
     json.dumps(p)  # plain JSON types only
 
 
-def test_defaults_to_sys_argv_and_absolute_script_paths_become_relative(monkeypatch):
-    monkeypatch.setattr(sys, "argv", [str(REPO_ROOT / "benchmarks" / "run_all.py"), "--result", "-"])
-    assert provenance()["command"] == "python benchmarks/run_all.py --result -"
+def test_defaults_to_sys_argv_and_a_script_in_a_package_is_written_as_a_module(monkeypatch):
+    """``python -m benchmarks.perf.run_all`` puts the module's absolute file path in ``sys.argv[0]``."""
+    monkeypatch.setattr(sys, "argv", [str(REPO_ROOT / "benchmarks" / "perf" / "run_all.py"), "--result", "-"])
+    assert provenance()["command"] == "python -m benchmarks.perf.run_all --result -"
+    monkeypatch.setattr(sys, "argv", [str(REPO_ROOT / "fitrl" / "__main__.py"), "run"])
+    assert provenance()["command"] == "python -m fitrl run"
+
+
+def test_absolute_paths_are_written_relative_to_the_checkout(tmp_path):
+    """Neither the command nor the result carries an absolute path of the machine that wrote it."""
+    outside = tmp_path / "runs_bench" / "seed0"
+    res = {"run": str(REPO_ROOT / "runs" / "seeds" / "seed0"), "runs": {str(outside): [str(outside / "a.json")]},
+           "note": "3 m/s, N/A, https://example.org/x"}
+    path = write_result(tmp_path / "r.json", res, argv=[str(REPO_ROOT / "benchmarks" / "perf" / "env.py"),
+                                                        "--runs-dir", str(outside), f"runs_dir={outside}"])
+    rel = os.path.relpath(outside, REPO_ROOT)
+    on_disk = json.loads(path.read_text())
+    assert on_disk["run"] == "runs/seeds/seed0" and on_disk["runs"] == {rel: [f"{rel}/a.json"]}
+    assert on_disk["note"] == "3 m/s, N/A, https://example.org/x"  # no path: unchanged
+    assert on_disk["provenance"]["command"] == f"python -m benchmarks.perf.env --runs-dir {rel} runs_dir={rel}"
+    assert on_disk == res and not re.search(r"(?<![\w.])" + re.escape(str(tmp_path)), path.read_text())
 
 
 @pytest.mark.skipif(not _in_git_checkout(), reason="not a git checkout")
@@ -58,8 +76,8 @@ def test_no_commit_outside_a_checkout(tmp_path):
 def test_write_result_adds_provenance_and_writes_strict_json(tmp_path):
     path = tmp_path / "results" / "x.json"
     res = {"rate": 1.5, "bad": float("nan")}
-    assert write_result(path, res, argv=["benchmarks/x.py"]) == path
-    assert res["provenance"]["command"] == "python benchmarks/x.py"  # added in place
+    assert write_result(path, res, argv=["scripts/x.py"]) == path
+    assert res["provenance"]["command"] == "python scripts/x.py"  # added in place
     on_disk = json.loads(path.read_text())
     assert on_disk["rate"] == 1.5 and on_disk["bad"] is None
     assert set(on_disk["provenance"]) == KEYS

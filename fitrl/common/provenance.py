@@ -5,7 +5,7 @@ The project's rule: every number in ``README.md`` or ``docs/`` comes from a JSON
 builds its result dict as before and hands it to :func:`write_result`, which adds a ``"provenance"``
 block and writes the file atomically (a kill mid-write never leaves half a file)::
 
-    {"command": "python benchmarks/bench_env.py --sizes 1,8", "commit": "<40 hex>[-dirty]",
+    {"command": "python -m benchmarks.perf.env --sizes 1,8", "commit": "<40 hex>[-dirty]",
      "date": "2026-12-16T09:30:00+00:00", "cores": {"total": 2, "usable": 2},
      "python": "3.12.3", "torch": "2.13.0", "torchrl": "...", "mujoco": "..."}
 
@@ -23,10 +23,10 @@ Example::
 
     >>> import json, tempfile, pathlib
     >>> from fitrl.common.provenance import provenance, write_result
-    >>> sorted(provenance(["benchmarks/x.py", "--n", "a b"]))[:4]
+    >>> sorted(provenance(["scripts/x.py", "--n", "a b"]))[:4]
     ['command', 'commit', 'cores', 'date']
-    >>> provenance(["benchmarks/x.py", "--n", "a b"])["command"]
-    "python benchmarks/x.py --n 'a b'"
+    >>> provenance(["scripts/x.py", "--n", "a b"])["command"]
+    "python scripts/x.py --n 'a b'"
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "results" / "x.json"
     >>> res = {"steps_per_s": 1234.5}
     >>> write_result(p, res, argv=["benchmarks/x.py"]) == p
@@ -46,6 +46,7 @@ import datetime as _dt
 import json
 import os
 import platform
+import re
 import shlex
 import subprocess
 import sys
@@ -58,7 +59,8 @@ from .io import (  # relative: fitrl.common imports nothing of fitrl by name
     write_json_atomic,
 )
 
-__all__ = ["REPO_ROOT", "add_provenance", "git_commit", "provenance", "write_and_print", "write_result"]
+__all__ = ["REPO_ROOT", "add_provenance", "git_commit", "provenance", "relative_paths", "write_and_print",
+           "write_result"]
 
 #: the checkout this package lives in (``fitrl/common/provenance.py`` -> its grandparent's parent)
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -105,18 +107,62 @@ def _is_new_result(porcelain_line: str) -> bool:
             and porcelain_line.endswith(".json") and "/" not in porcelain_line[3 + len(RESULTS_DIR):])
 
 
+def _module(script: Path) -> str | None:
+    """``benchmarks.perf.env`` for ``benchmarks/perf/env.py`` (relative to the checkout) when every folder
+    on the way is a package (has ``__init__.py``), so the script runs as ``python -m``; else ``None``."""
+    parts = script.with_suffix("").parts
+    if not parts or any(not (REPO_ROOT.joinpath(*parts[:i]) / "__init__.py").is_file() for i in range(1, len(parts))):
+        return None
+    return ".".join(parts[:-1] if parts[-1] == "__main__" else parts) if len(parts) > 1 else None
+
+
 def _command(argv: Sequence[str]) -> str:
-    """Shell-quoted command line; a script path (``*.py``) is written relative to the checkout when it
-    lies inside it and prefixed with ``python``, so the line can be pasted from the repo root."""
+    """Shell-quoted command line, pasteable from the repo root: a script (``*.py``) inside the checkout
+    is written ``python -m <module>`` when it lies in a package (``python -m benchmarks.perf.env``), else
+    ``python <path relative to the checkout>``; absolute paths among the arguments become relative
+    (:func:`relative_paths`)."""
     argv = [str(a) for a in argv]
     if argv and argv[0].endswith(".py"):
         script = Path(argv[0])
+        module = None
         try:
             script = script.resolve().relative_to(REPO_ROOT)
+            module = _module(script)
         except (OSError, ValueError):
             pass
-        argv = ["python", str(script), *argv[1:]]
-    return shlex.join(argv)
+        argv = ["python", *(["-m", module] if module else [str(script)]), *argv[1:]]
+    return relative_paths(shlex.join(argv))
+
+
+#: an absolute path inside a string: "/" not preceded by a word character, ".", ":", "/", "~" or "-"
+_ABS_PATH = re.compile(r"(?<![\w.:/~-])/[^\s\"'`,;:()\[\]{}<>=|]+")
+
+
+def _relative(match: re.Match, root: Path) -> str:
+    token = match.group(0)
+    top = token.split("/")[1]
+    if not top or not Path("/", top).is_dir():  # "/s" in "steps /s" is no path: its top folder must exist
+        return token
+    return os.path.relpath(token, root)
+
+
+def relative_paths(obj: Any, root: str | os.PathLike | None = None) -> Any:
+    """``obj`` (str, or dicts / lists / tuples of them, keys included) with every absolute path rewritten
+    relative to ``root`` (default: this checkout), ``..`` where it lies outside: a result never carries
+    the absolute paths of the machine that wrote it. An absolute path is a ``/``-token whose top folder
+    exists here (``/work``, ``/tmp``, ...); other strings are returned unchanged.
+
+    >>> relative_paths({"run": "/tmp/x/runs/a", "cmd": "--out /tmp/y.json --rate 3 m/s"}, root="/tmp/x")
+    {'run': 'runs/a', 'cmd': '--out ../y.json --rate 3 m/s'}
+    """
+    base = Path(root) if root is not None else REPO_ROOT
+    if isinstance(obj, str):
+        return _ABS_PATH.sub(lambda m: _relative(m, base), obj) if "/" in obj else obj
+    if isinstance(obj, dict):
+        return {relative_paths(k, base): relative_paths(v, base) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return type(obj)(relative_paths(v, base) for v in obj)
+    return obj
 
 
 def _version(name: str) -> str | None:
@@ -148,15 +194,20 @@ def provenance(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
 
 def add_provenance(result: dict, argv: Sequence[str] | None = None) -> dict:
-    """Set ``result["provenance"] = provenance(argv)`` (in place) and return ``result``: for a script that
-    prints its result without writing a file."""
+    """Set ``result["provenance"] = provenance(argv)`` and rewrite absolute paths in ``result`` relative to
+    the checkout (:func:`relative_paths`), in place; returns ``result``: for a script that prints its
+    result without writing a file."""
     result["provenance"] = provenance(argv)
+    portable = relative_paths(result)
+    result.clear()
+    result.update(portable)
     return result
 
 
 def write_result(path: str | os.PathLike, result: dict, argv: Sequence[str] | None = None) -> Path:
-    """Add ``"provenance"`` to ``result`` (in place, replacing any earlier one) and write it as strict JSON
-    (NaN/Inf -> ``null``) atomically to ``path``, creating its folder; returns the path."""
+    """Add ``"provenance"`` to ``result`` (in place, replacing any earlier one; absolute paths made
+    relative, :func:`add_provenance`) and write it as strict JSON (NaN/Inf -> ``null``) atomically to
+    ``path``, creating its folder; returns the path."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     add_provenance(result, argv)
