@@ -1,0 +1,144 @@
+"""The repository is self-contained: nothing cites a file outside it, no result records a local path.
+
+Two checks:
+
+* every source, config and doc file (``fitrl/``, ``configs/``, ``docs/``, ``examples/``,
+  ``benchmarks/``: ``*.py``, ``*.md``, ``*.yaml``, ``*.yml``; and ``README.md``) cites only what a
+  clone or a ``pip install`` has. The method and the simulator facts are in ``docs/method.md`` and
+  ``docs/simulator.md``; the paper is cited by section and equation number. Named here as outside
+  files: the build notes ``METHOD.md``, ``SIMULATOR.md``, ``ARCHITECTURE.md``, ``TORCHRL.md``,
+  ``LEARNING.md``, ``RAY.md``, ``CALIBRATION-SOURCES.md`` and any ``../shared`` path;
+* no JSON under ``benchmarks/results/`` holds an absolute filesystem path (``/work/…``, ``/tmp/…``,
+  ``/home/…``, …) in any key or string value, a command line included: a result names run folders
+  and files relative to the repository.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SCANNED_DIRS = ("fitrl", "configs", "docs", "examples", "benchmarks")
+SCANNED_SUFFIXES = (".py", ".md", ".yaml", ".yml")
+SCANNED_FILES = ("README.md",)
+RESULTS = ROOT / "benchmarks" / "results"
+
+#: Outside files by name (upper case, as the build notes are spelled; ``docs/simulator.md`` is not one).
+OUTSIDE_FILE = re.compile(
+    r"(?<![A-Za-z0-9_/-])(?:[\w./-]*/)?"
+    r"(?:METHOD|SIMULATOR|ARCHITECTURE|TORCHRL|LEARNING|RAY|CALIBRATION-SOURCES)\.md\b"
+    r"|\.\./shared\b|/work/shared\b"
+)
+#: An absolute path under a directory a local machine has, not part of a longer token such as ``N/mm``.
+ABSOLUTE_PATH = re.compile(
+    r"(?<![A-Za-z0-9_.~-])/(?:work|tmp|root|home|Users|mnt|var|opt|srv|scratch|data|private)/"
+)
+
+#: Result files that still held an absolute path when this test was written, each to be cleaned (then
+#: removed from this set: a listed file that is clean fails the test, so the set only shrinks).
+KNOWN_ABSOLUTE_PATHS: frozenset[str] = frozenset({
+})
+
+
+def scanned_files() -> list[Path]:
+    """Every file the citation check reads, sorted (repository-relative order)."""
+    files = [ROOT / name for name in SCANNED_FILES if (ROOT / name).is_file()]
+    for d in SCANNED_DIRS:
+        base = ROOT / d
+        if base.is_dir():
+            files += [p for p in base.rglob("*") if p.is_file() and p.suffix in SCANNED_SUFFIXES
+                      and "__pycache__" not in p.parts]
+    return sorted(files)
+
+
+def outside_citations(text: str) -> list[tuple[int, str]]:
+    """``(line number, match)`` for every citation of an outside file in ``text``."""
+    return [(i, m.group(0)) for i, line in enumerate(text.splitlines(), 1) for m in OUTSIDE_FILE.finditer(line)]
+
+
+def json_strings(node, path: str = "$"):
+    """Yield ``(json path, string)`` for every key and string value of a parsed JSON document."""
+    if isinstance(node, dict):
+        for k, v in node.items():
+            yield f"{path}.{k} (key)", str(k)
+            yield from json_strings(v, f"{path}.{k}")
+    elif isinstance(node, list):
+        for i, v in enumerate(node):
+            yield from json_strings(v, f"{path}[{i}]")
+    elif isinstance(node, str):
+        yield path, node
+
+
+def absolute_paths(doc) -> list[tuple[str, str]]:
+    """``(json path, string)`` for every string of ``doc`` that contains an absolute local path."""
+    return [(p, s) for p, s in json_strings(doc) if ABSOLUTE_PATH.search(s)]
+
+
+def test_detectors_catch_what_they_must_and_pass_what_they_may():
+    bad = ("see ../shared/METHOD.md", "METHOD.md §3", "(SIMULATOR.md, 'Contact')", "``../shared/RAY.md``",
+           "LEARNING.md: the full box", "as ARCHITECTURE.md asks", "TORCHRL.md", "CALIBRATION-SOURCES.md",
+           "/work/shared/paper/fvfc-mtrl-pd.txt")
+    for s in bad:
+        assert outside_citations(s), s
+    good = ("docs/method.md §3.4", 'docs/simulator.md, "Contact parameters"', "docs/ray.md", "docs/learning.md",
+            "paper §3.2, Eq. 15", "README.md", "XRAY.md is not cited", "array.md")
+    for s in good:
+        assert not outside_citations(s), s
+    doc = {"provenance": {"command": "python -m x --run /work/runs/seed0/student"}, "runs": ["runs/a"],
+           "/tmp/key": 1, "unit": "N/mm", "rate": "70.94 N/mm", "m": "m/s"}
+    found = {p for p, _ in absolute_paths(doc)}
+    assert found == {"$.provenance.command", "$./tmp/key (key)"}, found
+
+
+def test_nothing_cites_a_file_outside_the_repository():
+    files = scanned_files()
+    assert any(p.name == "method.md" for p in files) and any(p.name == "simulator.md" for p in files)
+    problems = [f"{p.relative_to(ROOT)}:{line}: {hit}"
+                for p in files for line, hit in outside_citations(p.read_text(encoding="utf-8", errors="replace"))]
+    assert not problems, ("cite docs/method.md / docs/simulator.md sections or the paper instead:\n"
+                          + "\n".join(problems))
+
+
+def test_the_docs_that_code_cites_exist():
+    for name in ("method.md", "simulator.md", "learning.md", "ray.md", "episode_geometry.md", "performance.md"):
+        assert (ROOT / "docs" / name).is_file(), name
+
+
+@pytest.mark.parametrize("heading", [
+    "## Hole and peg construction", "## Contact parameters", "## Suction cup and drive", "## F/T sensor placement",
+    "## The constant-controller probe", "## Realistic variation", "## Model", "### Batch groups",
+    "### The axial failure limit",
+])
+def test_simulator_sections_cited_by_code_exist(heading):
+    assert heading in (ROOT / "docs" / "simulator.md").read_text(encoding="utf-8").splitlines()
+
+
+def test_method_sections_cited_by_code_exist():
+    """Every ``docs/method.md §N[.M]`` cited anywhere in the scanned files is a heading of docs/method.md."""
+    headings = {m.group(1) for m in re.finditer(r"^#{2,3} (\d+(?:\.\d+)?)\.? ",
+                                                (ROOT / "docs" / "method.md").read_text(encoding="utf-8"), re.M)}
+    cite = re.compile(r"docs/method\.md`?,?\s+§(\d+(?:\.\d+)?)(?:[–-](\d+(?:\.\d+)?))?")
+    missing = []
+    for p in scanned_files():
+        for m in cite.finditer(p.read_text(encoding="utf-8", errors="replace")):
+            for sec in filter(None, m.groups()):
+                if sec not in headings:
+                    missing.append(f"{p.relative_to(ROOT)}: §{sec}")
+    assert not missing, "docs/method.md has no such section:\n" + "\n".join(missing)
+
+
+def test_results_hold_no_absolute_paths():
+    problems, clean_but_listed = [], []
+    for f in sorted(RESULTS.glob("*.json")):
+        hits = absolute_paths(json.loads(f.read_text(encoding="utf-8")))
+        if f.name in KNOWN_ABSOLUTE_PATHS:
+            if not hits:
+                clean_but_listed.append(f.name)
+            continue
+        problems += [f"{f.name}: {p} = {s[:120]!r}" for p, s in hits[:3]]
+    assert not problems, "absolute paths in results (record them relative to the repository):\n" + "\n".join(problems)
+    assert not clean_but_listed, f"clean now, remove from KNOWN_ABSOLUTE_PATHS: {clean_but_listed}"
