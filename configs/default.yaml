@@ -12,6 +12,7 @@ total_steps: 60000     # (run control) collected env transitions (sized for make
 warmup_steps: 8000     # first transitions collected with the warm-up policy (collection.warmup_policy), no updates
 utd: 0.5               # updates per collected transition (paper: 1; configs/paper.yaml)
 threads: 1             # (run control) torch.set_num_threads, an integer >= 1 (fitrl sets OMP_WAIT_POLICY=PASSIVE unless you set it; docs/performance.md)
+device: auto           # (run control) the learner's device (networks, loss, optimisers, sampled batches): cpu | cuda | auto (cuda where available, else cpu); the env and collection stay on the CPU
 
 fit:                   # fit amounts f = d_hole - d_peg in mm, f < 0 interference (docs/method.md §1)
   range_mm: [-0.04, 0.04]

@@ -341,9 +341,10 @@ def test_evaluation_on_ray_equals_local_for_the_same_seeds(tmp_path, local_ray, 
 def test_projection_puts_the_bottleneck_where_collection_and_updates_take_equal_time(tmp_path):
     """benchmarks/ray_collection.py: W* workers collect a round in exactly the time its updates take."""
     from benchmarks.perf import ray_collection as bench
-    learner = tmp_path / "learner.json"
-    learner.write_text(json.dumps({"default_threads1": {"mtsac": {"ms_per_update": 20.0}},
-                                   "paper_threads2": {"mtsac": {"ms_per_update": 200.0}}}))
+
+    learner = tmp_path / "bench_all.json"  # make bench's summary: its learner block
+    learner.write_text(json.dumps({"learner": {"default": {"mtsac": {"ms_per_update": 20.0}},
+                                               "paper_threads2": {"mtsac": {"ms_per_update": 200.0}}}}))
     k, n, worker_ms = 16, 8, 128.0  # one worker: 128 transitions in 128 ms = 1000 steps/s
     row = {"steps_per_s": {"local": {"median": 500.0}},
            "ray1": {"batch_transfer": {"worker_collect_ms": {"median": worker_ms}, "overhead_ms": {"median": 0.0}}},

@@ -1,13 +1,19 @@
-"""Training configs: ``configs/default.yaml`` + ``configs/<NAME>.yaml`` + ``key=value`` overrides.
+"""Training configs: a schema (:class:`TrainConfig`) ← ``configs/default.yaml`` ← ``configs/<NAME>.yaml`` ← overrides.
 
-OmegaConf in struct mode: a key that ``default.yaml`` does not define is an error (the one open
-mapping is ``env.variation_overrides``, checked by :func:`fitrl.envs.variation.variation_from_dict`).
-:func:`validate_config` checks every value and names the allowed ones. :func:`config_hash` hashes
-everything except the *run-control* keys (:data:`RUN_CONTROL_KEYS`: where the run lives, how long it
-runs, evaluation/checkpoint/log cadence), so ``--resume`` may extend ``total_steps`` but refuses a
-changed experiment unless explicitly allowed.
+:class:`TrainConfig` is an OmegaConf structured config (dataclasses) with every key of ``default.yaml`` and
+its type; ``default.yaml`` sets every value. Merging a file or ``key=value`` overrides over it checks, key by
+key and with strict types (:func:`fitrl.common.validate.apply_checked`): a key the schema does not define, a
+value of the wrong type (``3`` for a bool, ``"a"`` for a number) or outside a ``Literal`` field's choices is
+one :class:`ConfigError` line naming the full key and the value (the one open mapping is
+``env.variation_overrides``, checked by :func:`fitrl.envs.variation.variation_from_dict`).
+:func:`validate_config` then checks the ranges the schema declares and the rules between keys.
+:func:`config_hash` hashes everything except the *run-control* keys (:data:`RUN_CONTROL_KEYS`: where the
+run lives, how long it runs, where the learner runs, evaluation/checkpoint/log cadence), so ``--resume``
+may extend ``total_steps`` (or move to another ``device``) but refuses a changed experiment unless
+explicitly allowed. Numbers keep the type they were written with (``utd: 1`` stays an int), so the hash
+of a config is the hash of its YAML values.
 
-Example:
+Examples:
     >>> cfg = load_config("tiny", ["algo=sac", "task=T2"])
     >>> cfg.algo, cfg.task
     ('sac', 'T2')
@@ -15,30 +21,48 @@ Example:
     Traceback (most recent call last):
     ...
     fitrl.training.config.ConfigError: unknown config key 'nope' (from the overrides); see configs/default.yaml
+    >>> load_config(None, ["eval.at_start=3"])
+    Traceback (most recent call last):
+    ...
+    fitrl.training.config.ConfigError: eval.at_start=3: expected true or false (from the overrides)
 """
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any, Dict, List, Literal, Optional, Sequence, Union
 
-from omegaconf import DictConfig, ListConfig, OmegaConf
-from omegaconf.errors import ConfigKeyError, OmegaConfBaseException
+import torch
+from omegaconf import MISSING, DictConfig, ListConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
 
+from fitrl.collectors.ray_collection import CPUS_PER_WORKER, check_address, import_ray
+from fitrl.collectors.task_selector import TASK_SELECTOR_MODES
+from fitrl.collectors.warmup import WARMUP_POLICIES, TwoPhaseWarmup
 from fitrl.common.paths import config_dir as _config_dir
-from fitrl.common.validate import check_choice, check_int, check_number
+from fitrl.common.validate import Number, apply_checked, check_ranges, missing_keys, ranged
+from fitrl.envs.config import AXIAL_REWARD_EXEMPT, EpisodeConfig
+from fitrl.envs.variation import FACTORS, variation_from_name
+from fitrl.models.networks import NETWORK_PRESETS
+from fitrl.transforms.controller import ACTION_MAPS, check_gains
+
 __all__ = [
     "ADAM_KERNELS",
     "ALGOS",
     "COLLECTION_MODES",
     "ConfigError",
+    "DEVICES",
     "RUN_CONTROL_KEYS",
+    "TrainConfig",
     "config_dir",
     "config_diff",
     "config_hash",
+    "learner_device",
     "load_config",
     "load_saved_config",
     "merge_overrides",
@@ -51,21 +75,184 @@ COLLECTION_MODES = ("sequential", "parallel")
 COLLECTION_BACKENDS = ("local", "ray")
 PARALLEL_TASKS = ("round_robin", "selector")
 DR_DISTRIBUTIONS = ("uniform", "batch")
-SUBTASK_FITS = ("fixed", "interval")  # = fitrl.envs.peg_env.SUBTASK_FITS (this module imports no env code)
+SUBTASK_FITS = ("fixed", "interval")  # = fitrl.envs.peg_env.SUBTASK_FITS (peg_env is not imported for a tuple)
 VISION_KINDS = ("analytic", "rendered", "ground_truth")
-#: Keys that may differ between a checkpoint and a resumed run (not part of the config hash).
+VARIATIONS = ("none", "realistic", *FACTORS)
+LOSS_FUNCTIONS = ("l1", "l2", "smooth_l1")
+PCGRAD_REDUCTIONS = ("mean", "sum")
+PCGRAD_SCOPES = ("joint", "per_critic")  # = fitrl.training.update.PCGRAD_SCOPES
+STORAGES = ("memmap", "lazy")
 #: how the best actor is picked from the training evaluations (fitrl.training.trainer.selection_key)
 SELECT_MODES = ("mean", "worst_task")
 #: loss.adam_kernel -> SACUpdater(fused_adam=...): None picks fused where the device supports it.
 ADAM_KERNELS = {"auto": None, "fused": True, "per_parameter": False}
 #: loss.lstm_recurrence -> MTSACLoss(compile_recurrence=...)
 LSTM_RECURRENCES = {"compiled": True, "eager": False}
-RUN_CONTROL_KEYS = ("name", "runs_dir", "total_steps", "threads", "eval", "checkpoint", "logger")
-_OPEN_MAPPINGS = (("env", "variation_overrides"),)
+#: where the learner (networks, loss, optimisers, sampled batches) runs; the env and collection stay on
+#: the CPU. auto: cuda where torch.cuda.is_available(), else cpu.
+DEVICES = ("cpu", "cuda", "auto")
+#: Keys that may differ between a checkpoint and a resumed run (not part of the config hash).
+RUN_CONTROL_KEYS = ("name", "runs_dir", "total_steps", "threads", "device", "eval", "checkpoint", "logger")
+_SEE = "configs/default.yaml"
 
 
 class ConfigError(ValueError):
     """A bad config name, key or value (a ``ValueError``: the CLI prints it without a traceback)."""
+
+
+# ------------------------------------------------------------------------------ the schema
+# Every field is set by configs/default.yaml (MISSING here: one place for the defaults). ranged(lo, hi)
+# declares the range validate_config checks; choices are Literal fields (checked at every merge).
+@dataclass
+class FitSchema:
+    range_mm: List[Number] = ranged(-0.1, 0.1)
+    n_subtasks: int = ranged(1)
+    dr_distribution: Literal[DR_DISTRIBUTIONS] = MISSING  # type: ignore[valid-type]
+    dr_sigma_mm: Number = ranged(0.0, open_lo=True)
+    subtask_fits: Literal[SUBTASK_FITS] = MISSING  # type: ignore[valid-type]
+
+
+@dataclass
+class EpisodeSchema:  # ranges: fitrl.envs.config.EpisodeConfig
+    success_depth_mm: Number = MISSING
+    start_gap_mm: Number = MISSING
+    axial_reward_exempt: Literal[AXIAL_REWARD_EXEMPT] = MISSING  # type: ignore[valid-type]
+
+
+@dataclass
+class EnvSchema:
+    vision: Literal[VISION_KINDS] = MISSING  # type: ignore[valid-type]
+    variation: Literal[VARIATIONS] = MISSING  # type: ignore[valid-type]
+    variation_overrides: Dict[str, Any] = MISSING
+    frames: int = ranged(1)
+    episode: EpisodeSchema = field(default_factory=EpisodeSchema)
+
+
+@dataclass
+class ControllerSchema:
+    k_hat: Optional[List[Number]] = MISSING
+    action_map: Literal[ACTION_MAPS] = MISSING  # type: ignore[valid-type]
+    residual_fraction: Number = ranged(0.0, 1.0, open_lo=True)
+
+
+@dataclass
+class NetworkSchema:
+    preset: Literal[tuple(sorted(NETWORK_PRESETS))] = MISSING  # type: ignore[valid-type]
+    batch_per_task: Optional[int] = ranged(1)
+    min_scale: Number = ranged(0.0, open_lo=True)
+    critic_layer_norm: bool = MISSING
+
+
+@dataclass
+class LossSchema:
+    gamma: Number = ranged(0.0, 1.0)
+    tau: Number = ranged(0.0, 1.0, open_lo=True)
+    lr_actor: Number = ranged(0.0, open_lo=True)
+    lr_critic: Number = ranged(0.0, open_lo=True)
+    lr_alpha: Number = ranged(0.0, open_lo=True)
+    alpha_init: Number = ranged(0.0, open_lo=True)
+    target_entropy: Union[Number, Literal["auto"]] = MISSING
+    loss_function: Literal[LOSS_FUNCTIONS] = MISSING  # type: ignore[valid-type]
+    pcgrad: bool = MISSING
+    pcgrad_reduction: Literal[PCGRAD_REDUCTIONS] = MISSING  # type: ignore[valid-type]
+    pcgrad_scope: Literal[PCGRAD_SCOPES] = MISSING  # type: ignore[valid-type]
+    critic_warmup_updates: int = ranged(0)
+    lstm_recurrence: Literal[tuple(LSTM_RECURRENCES)] = MISSING  # type: ignore[valid-type]
+    adam_kernel: Literal[tuple(ADAM_KERNELS)] = MISSING  # type: ignore[valid-type]
+
+
+@dataclass
+class ActorAverageSchema:
+    tau: Number = ranged(0.0, 1.0)  # 0 = off
+
+
+@dataclass
+class BufferSchema:
+    capacity_per_task: int = ranged(1)
+    storage: Literal[STORAGES] = MISSING  # type: ignore[valid-type]
+
+
+@dataclass
+class SelectorSchema:
+    mode: Literal[TASK_SELECTOR_MODES] = MISSING  # type: ignore[valid-type]
+    warmup_mode: Literal[TASK_SELECTOR_MODES] = MISSING  # type: ignore[valid-type]
+    floor: Number = MISSING  # in (0, 1/n]: validate_config
+    ema: Number = ranged(0.0, 1.0, open_lo=True)
+
+
+@dataclass
+class TwoPhaseSchema:  # ranges: fitrl.collectors.warmup.TwoPhaseWarmup
+    entry: List[Number] = MISSING
+    inside: List[Number] = MISSING
+    switch_mm: List[Number] = MISSING
+
+
+@dataclass
+class CollectionSchema:
+    mode: Literal[COLLECTION_MODES] = MISSING  # type: ignore[valid-type]
+    num_envs: int = ranged(1)
+    frames_per_env: int = ranged(1)
+    parallel_tasks: Literal[PARALLEL_TASKS] = MISSING  # type: ignore[valid-type]
+    warmup_noise: Number = ranged(0.0)
+    warmup_policy: Literal[WARMUP_POLICIES] = MISSING  # type: ignore[valid-type]
+    warmup_two_phase: TwoPhaseSchema = field(default_factory=TwoPhaseSchema)
+    backend: Literal[COLLECTION_BACKENDS] = MISSING  # type: ignore[valid-type]
+    workers: int = ranged(1)
+    ray_address: Optional[str] = MISSING  # null | auto | host:port (check_address)
+
+
+@dataclass
+class EvalSchema:
+    interval: int = ranged(0)
+    at_start: bool = MISSING
+    online_too: bool = MISSING
+    trials: int = ranged(0)
+    seed: int = ranged(0)
+    select: Literal[SELECT_MODES] = MISSING  # type: ignore[valid-type]
+    select_untrained: bool = MISSING
+    max_envs: int = ranged(1)
+
+
+@dataclass
+class CheckpointSchema:
+    interval: int = ranged(0)
+
+
+@dataclass
+class LoggerSchema:
+    wandb: bool = MISSING
+    project: str = MISSING
+    log_interval: int = ranged(1)
+    progress: bool = MISSING
+
+
+@dataclass
+class TrainConfig:
+    """The training config's keys and types (values: ``configs/default.yaml``, which documents each key)."""
+
+    name: Optional[str] = MISSING
+    runs_dir: str = MISSING
+    algo: Literal[ALGOS] = MISSING  # type: ignore[valid-type]
+    tasks: List[str] = MISSING
+    task: str = MISSING
+    seed: int = ranged(0)
+    total_steps: int = ranged(1)
+    warmup_steps: int = ranged(0)
+    utd: Number = ranged(0.0, open_lo=True)
+    threads: int = ranged(1)
+    device: Literal[DEVICES] = MISSING  # type: ignore[valid-type]
+    fit: FitSchema = field(default_factory=FitSchema)
+    env: EnvSchema = field(default_factory=EnvSchema)
+    controller: ControllerSchema = field(default_factory=ControllerSchema)
+    network: NetworkSchema = field(default_factory=NetworkSchema)
+    loss: LossSchema = field(default_factory=LossSchema)
+    actor_average: ActorAverageSchema = field(default_factory=ActorAverageSchema)
+    buffer: BufferSchema = field(default_factory=BufferSchema)
+    selector: SelectorSchema = field(default_factory=SelectorSchema)
+    collection: CollectionSchema = field(default_factory=CollectionSchema)
+    eval: EvalSchema = field(default_factory=EvalSchema)
+    checkpoint: CheckpointSchema = field(default_factory=CheckpointSchema)
+    logger: LoggerSchema = field(default_factory=LoggerSchema)
 
 
 def config_dir() -> Path:
@@ -85,56 +272,54 @@ def _config_file(name: str) -> Path:
     return f
 
 
-def _open(cfg: DictConfig) -> None:
-    for path in _OPEN_MAPPINGS:
-        node = cfg
-        for k in path:
-            node = node[k]
-        if isinstance(node, DictConfig):
-            OmegaConf.set_struct(node, False)
+def _apply(cfg: DictConfig, other: Any, what: str) -> DictConfig:
+    """Merge ``other`` (a DictConfig or a plain mapping) into the :class:`TrainConfig` ``cfg`` in place."""
+    plain = OmegaConf.to_container(other, resolve=False) if isinstance(other, (DictConfig, ListConfig)) else other
+    if plain is None:  # an empty file
+        return cfg
+    if not isinstance(plain, dict):
+        raise ConfigError(f"{what}: expected a mapping of key: value lines, got {type(plain).__name__}")
+    return apply_checked(cfg, plain, TrainConfig, source=what, see=_SEE, error=ConfigError)
 
 
-def _merge(base: DictConfig, other: DictConfig, what: str) -> DictConfig:
-    try:
-        out = OmegaConf.merge(base, other)
-    except ConfigKeyError as e:
-        key = getattr(e, "full_key", None) or str(e)
-        raise ConfigError(f"unknown config key {key!r} (from {what}); see configs/default.yaml") from None
-    except OmegaConfBaseException as e:
-        raise ConfigError(f"bad config value (from {what}): {e}") from None
-    OmegaConf.set_struct(out, True)
-    _open(out)
+def _typed(cfg: DictConfig | dict, what: str = "the given config") -> DictConfig:
+    """A :class:`TrainConfig` copy of ``cfg`` (a typed one is copied, anything else checked key by key)."""
+    if isinstance(cfg, DictConfig) and OmegaConf.get_type(cfg) is TrainConfig:
+        return copy.deepcopy(cfg)
+    out = _apply(OmegaConf.structured(TrainConfig), cfg, what)
+    missing = missing_keys(out)
+    if missing:
+        raise ConfigError(f"{what} sets no value for {', '.join(missing)}; see {_SEE}")
     return out
 
 
 def merge_overrides(cfg: DictConfig, overrides: Sequence[str]) -> DictConfig:
-    """Merge ``key=value`` strings (OmegaConf dotlist) over ``cfg`` in struct mode."""
+    """``key=value`` strings (OmegaConf dotlist) merged over a copy of ``cfg``, checked by the schema."""
     bad = [o for o in overrides if "=" not in o]
     if bad:
         raise ConfigError(f"overrides must be key=value, got {bad}")
     try:
         dot = OmegaConf.from_dotlist(list(overrides))
     except OmegaConfBaseException as e:
-        raise ConfigError(f"cannot parse overrides {list(overrides)}: {e}") from None
-    return _merge(cfg, dot, "the overrides")
+        raise ConfigError(f"cannot parse overrides {list(overrides)}: {str(e).splitlines()[0]}") from None
+    return _apply(_typed(cfg), dot, "the overrides")
 
 
 def load_config(name: str | None = None, overrides: Sequence[str] = ()) -> DictConfig:
-    """``default.yaml``, then ``<name>.yaml`` (a name in :func:`config_dir` or a path), then overrides."""
-    base = OmegaConf.load(config_dir() / "default.yaml")
-    OmegaConf.set_struct(base, True)
-    _open(base)
-    cfg = base
+    """:class:`TrainConfig` ← ``default.yaml`` ← ``<name>.yaml`` (a name in :func:`config_dir` or a path) ←
+    overrides: a typed config (``OmegaConf.get_type(cfg) is TrainConfig``)."""
+    default = config_dir() / "default.yaml"
+    cfg = _typed(OmegaConf.load(default), f"config {default.name}")
     if name and name != "default":
         f = _config_file(name)
-        cfg = _merge(cfg, OmegaConf.load(f), f"config {f.name}")
+        _apply(cfg, OmegaConf.load(f), f"config {f.name}")
     return merge_overrides(cfg, overrides)
 
 
 def load_saved_config(path: str | os.PathLike, overrides: Sequence[str] = ()) -> DictConfig:
-    """A run folder's ``config.yaml`` merged over ``default.yaml`` (struct mode), then overrides."""
-    base = load_config(None, [])
-    cfg = _merge(base, OmegaConf.load(path), str(path))
+    """A run folder's ``config.yaml`` merged over ``default.yaml`` (checked by the schema), then overrides."""
+    cfg = load_config(None, [])
+    _apply(cfg, OmegaConf.load(path), str(path))
     return merge_overrides(cfg, overrides)
 
 
@@ -166,167 +351,95 @@ def config_diff(a: dict, b: dict, prefix: str = "", skip_run_control: bool = Tru
 
 
 # ------------------------------------------------------------------------------ validation
-def _choice(name: str, value: Any, allowed: Sequence[str]) -> None:
-    check_choice(name, value, allowed, error=ConfigError)
-
-
-def _int(name: str, value: Any, lo: int = 0) -> None:
-    check_int(name, value, lo=lo, error=ConfigError)
-
-
-def _num(name: str, value: Any, lo: float | None = None, hi: float | None = None, open_lo: bool = False) -> None:
-    check_number(name, value, lo=lo, hi=hi, open_lo=open_lo, error=ConfigError)
-
-
 def task_names(cfg: DictConfig) -> list[str]:
     """Names of the Eq. 2 subtasks for ``fit.n_subtasks`` (T1 … Tn)."""
     return [f"T{j + 1}" for j in range(int(cfg.fit.n_subtasks))]
 
 
-def validate_config(cfg: DictConfig) -> DictConfig:
-    """Check every value (names the key, the value and what is allowed); returns ``cfg``."""
-    from fitrl.collectors.task_selector import TASK_SELECTOR_MODES
-    from fitrl.collectors.warmup import WARMUP_POLICIES, TwoPhaseWarmup
-    from fitrl.models.networks import NETWORK_PRESETS
-    from fitrl.transforms.controller import ACTION_MAPS
+def learner_device(name: str) -> torch.device:
+    """The ``device`` key as a :class:`torch.device`: ``auto`` is ``cuda`` where ``torch.cuda.is_available()``,
+    else ``cpu``; ``cuda`` on a machine without CUDA is a :class:`ConfigError`."""
+    if name not in DEVICES:
+        raise ConfigError(f"device={name!r}: expected one of {', '.join(DEVICES)}")
+    cuda = torch.cuda.is_available()
+    if name == "cuda" and not cuda:
+        build = "this torch is built without CUDA" if torch.version.cuda is None else "no CUDA device is visible"
+        raise ConfigError(f"device='cuda': {build}; use device=cpu or device=auto (cuda where available, else cpu)")
+    return torch.device("cuda" if name == "cuda" or (name == "auto" and cuda) else "cpu")
 
-    _choice("algo", cfg.algo, ALGOS)
-    _int("fit.n_subtasks", cfg.fit.n_subtasks, 1)
+
+def validate_config(cfg: DictConfig) -> DictConfig:
+    """Types and choices (the schema, re-checked for a config not built by :func:`load_config`), the ranges
+    the schema declares and the rules between keys; returns ``cfg``. Errors name the key and the value."""
+    _check_rules(_typed(cfg))
+    return cfg
+
+
+def _check_rules(cfg: DictConfig) -> None:
+    """The ranges of :class:`TrainConfig` and every rule that involves more than one key."""
+    check_ranges(cfg, TrainConfig, error=ConfigError)
     rng = cfg.fit.range_mm
-    if not isinstance(rng, (list, ListConfig)) or len(rng) != 2:
-        raise ConfigError(f"fit.range_mm={rng!r}: expected [low, high] in mm")
-    for v in rng:
-        _num("fit.range_mm", v, -0.1, 0.1)
-    if not rng[0] < rng[1]:
-        raise ConfigError(f"fit.range_mm={list(rng)!r}: expected low < high")
-    _choice("fit.dr_distribution", cfg.fit.dr_distribution, DR_DISTRIBUTIONS)
-    _choice("fit.subtask_fits", cfg.fit.subtask_fits, SUBTASK_FITS)
+    if len(rng) != 2 or not rng[0] < rng[1]:
+        raise ConfigError(f"fit.range_mm={list(rng)!r}: expected [low, high] in mm with low < high")
     if cfg.algo == "dr" and cfg.fit.subtask_fits != "fixed":
         raise ConfigError(f"fit.subtask_fits={cfg.fit.subtask_fits!r} draws fits inside each subtask; algo=dr draws "
                           "them over the whole range (fit.dr_distribution): leave fit.subtask_fits=fixed")
-    _num("fit.dr_sigma_mm", cfg.fit.dr_sigma_mm, 0.0, open_lo=True)
     names = task_names(cfg)
-    tasks = list(cfg.tasks) if isinstance(cfg.tasks, (list, ListConfig)) else None
+    tasks = list(cfg.tasks)
     if not tasks:
-        raise ConfigError(f"tasks={cfg.tasks!r}: expected a non-empty list of {', '.join(names)}")
+        raise ConfigError(f"tasks={tasks!r}: expected a non-empty list of {', '.join(names)}")
     unknown = [t for t in tasks if t not in names]
     if unknown:
         raise ConfigError(f"unknown task(s) {unknown} in tasks; allowed: {', '.join(names)}")
     if len(set(tasks)) != len(tasks):
         raise ConfigError(f"tasks={tasks}: duplicate task names")
-    _choice("task", cfg.task, names)  # read by sac / mdrl only, but never accepted unchecked
-    _int("seed", cfg.seed, 0)
-    _int("total_steps", cfg.total_steps, 1)
-    _int("warmup_steps", cfg.warmup_steps, 0)
-    _num("utd", cfg.utd, 0.0, open_lo=True)
-    _int("threads", cfg.threads, 1)
-    _choice("env.vision", cfg.env.vision, VISION_KINDS)
+    if cfg.task not in names:  # read by sac / mdrl only, but never accepted unchecked
+        raise ConfigError(f"task={cfg.task!r}: expected one of {', '.join(names)}")
     try:
         variation_config(cfg)
     except (ValueError, TypeError) as e:
         raise ConfigError(f"env.variation / env.variation_overrides: {e}") from None
-    _int("env.frames", cfg.env.frames, 1)
     try:
         episode_config(cfg)
     except (ValueError, TypeError) as e:
         raise ConfigError(f"env.episode: {e}") from None
-    c = cfg.controller
-    _choice("controller.action_map", c.action_map, ACTION_MAPS)
-    _num("controller.residual_fraction", c.residual_fraction, 0.0, 1.0, open_lo=True)
-    if c.k_hat is not None:
-        from fitrl.transforms.controller import check_gains
-
-        if not isinstance(c.k_hat, (list, ListConfig)) or len(c.k_hat) != 10:
-            raise ConfigError(f"controller.k_hat={c.k_hat!r}: expected 10 gains or null")
+    k_hat = cfg.controller.k_hat
+    if k_hat is not None:
+        if len(k_hat) != 10:
+            raise ConfigError(f"controller.k_hat={list(k_hat)!r}: expected 10 gains or null")
         try:
-            check_gains(list(c.k_hat), "controller.k_hat")
+            check_gains(list(k_hat), "controller.k_hat")
         except ValueError as e:
             raise ConfigError(str(e)) from None
-    n = cfg.network
-    _choice("network.preset", n.preset, sorted(NETWORK_PRESETS))
-    if n.batch_per_task is not None:
-        _int("network.batch_per_task", n.batch_per_task, 1)
-    _num("network.min_scale", n.min_scale, 0.0, open_lo=True)
-    if not isinstance(n.critic_layer_norm, bool):
-        raise ConfigError(f"network.critic_layer_norm={n.critic_layer_norm!r}: expected true or false")
-    lo = cfg.loss
-    _num("loss.gamma", lo.gamma, 0.0, 1.0)
-    _num("loss.tau", lo.tau, 0.0, 1.0, open_lo=True)
-    for k in ("lr_actor", "lr_critic", "lr_alpha", "alpha_init"):
-        _num(f"loss.{k}", lo[k], 0.0, open_lo=True)
-    if lo.target_entropy != "auto":
-        _num("loss.target_entropy", lo.target_entropy)
-    _choice("loss.loss_function", lo.loss_function, ("l1", "l2", "smooth_l1"))
-    if not isinstance(lo.pcgrad, bool):
-        raise ConfigError(f"loss.pcgrad={lo.pcgrad!r}: expected true or false")
-    _choice("loss.pcgrad_reduction", lo.pcgrad_reduction, ("mean", "sum"))
-    _choice("loss.pcgrad_scope", lo.pcgrad_scope, ("joint", "per_critic"))
-    _int("loss.critic_warmup_updates", lo.critic_warmup_updates, 0)
-    _choice("loss.adam_kernel", lo.adam_kernel, tuple(ADAM_KERNELS))
-    _choice("loss.lstm_recurrence", lo.lstm_recurrence, tuple(LSTM_RECURRENCES))
-    tau = cfg.actor_average.tau
-    if isinstance(tau, bool) or not isinstance(tau, (int, float)) or not 0.0 <= tau <= 1.0:
-        raise ConfigError(f"actor_average.tau={tau!r}: expected a number in [0, 1] (0 = off)")
-    b = cfg.buffer
-    _int("buffer.capacity_per_task", b.capacity_per_task, 1)
-    _choice("buffer.storage", b.storage, ("memmap", "lazy"))
-    bpt = batch_per_task(cfg)
-    if bpt > b.capacity_per_task:
-        raise ConfigError(f"batch per task {bpt} (network.batch_per_task / preset {n.preset!r}) exceeds "
-                          f"buffer.capacity_per_task={b.capacity_per_task}: a task buffer could never "
-                          f"hold one mini-batch")
-    _choice("selector.mode", cfg.selector.mode, TASK_SELECTOR_MODES)
-    _choice("selector.warmup_mode", cfg.selector.warmup_mode, TASK_SELECTOR_MODES)
-    _num("selector.ema", cfg.selector.ema, 0.0, 1.0, open_lo=True)
-    n_tasks = len(cfg.tasks) if cfg.algo == "mtsac" else 1
-    _num("selector.floor", cfg.selector.floor, 0.0, 1.0 / max(1, n_tasks), open_lo=True)
-    if (cfg.selector.mode == "difficulty" and cfg.algo == "mtsac" and cfg.collection.mode == "parallel"
-            and cfg.collection.parallel_tasks != "selector"):
+    bpt, cap = batch_per_task(cfg), cfg.buffer.capacity_per_task
+    if bpt > cap:
+        raise ConfigError(f"batch per task {bpt} (network.batch_per_task / preset {cfg.network.preset!r}) exceeds "
+                          f"buffer.capacity_per_task={cap}: a task buffer could never hold one mini-batch")
+    n_tasks = len(tasks) if cfg.algo == "mtsac" else 1
+    floor = cfg.selector.floor
+    if not 0.0 < floor <= 1.0 / n_tasks:
+        raise ConfigError(f"selector.floor={floor!r}: expected a number in (0.0, {1.0 / n_tasks}] (1/n for the "
+                          f"{n_tasks} training task{'s' if n_tasks > 1 else ''})")
+    co = cfg.collection
+    if (cfg.selector.mode == "difficulty" and cfg.algo == "mtsac" and co.mode == "parallel"
+            and co.parallel_tasks != "selector"):
         raise ConfigError("selector.mode=difficulty allocates env slots at each reset: set "
                           "collection.parallel_tasks=selector (round_robin slots never ask the selector)")
-    co = cfg.collection
-    _choice("collection.mode", co.mode, COLLECTION_MODES)
-    _int("collection.num_envs", co.num_envs, 1)
-    _int("collection.frames_per_env", co.frames_per_env, 1)
-    _choice("collection.parallel_tasks", co.parallel_tasks, PARALLEL_TASKS)
-    _num("collection.warmup_noise", co.warmup_noise, 0.0)
-    _choice("collection.warmup_policy", co.warmup_policy, WARMUP_POLICIES)
     tp = co.warmup_two_phase
     try:  # the ranges are checked where they are used
-        TwoPhaseWarmup(10, entry=tp.entry, inside=tp.inside, switch_mm=tp.switch_mm)
+        TwoPhaseWarmup(10, entry=list(tp.entry), inside=list(tp.inside), switch_mm=list(tp.switch_mm))
     except ValueError as e:
         raise ConfigError(f"collection.warmup_two_phase.{e}") from None
     _check_backend(cfg)
-    e = cfg.eval
-    _int("eval.interval", e.interval, 0)
-    _int("eval.trials", e.trials, 0)
-    _int("eval.seed", e.seed, 0)
-    _int("eval.max_envs", e.max_envs, 1)
-    if not isinstance(e.select_untrained, bool):
-        raise ConfigError(f"eval.select_untrained={e.select_untrained!r}: expected true or false")
-    if e.select not in SELECT_MODES:
-        raise ConfigError(f"eval.select={e.select!r}: expected one of {', '.join(SELECT_MODES)}")
-    for k in ("at_start", "online_too"):
-        if not isinstance(e[k], bool):
-            raise ConfigError(f"eval.{k}={e[k]!r}: expected true or false")
-    _int("checkpoint.interval", cfg.checkpoint.interval, 0)
-    _int("logger.log_interval", cfg.logger.log_interval, 1)
-    for k in ("wandb", "progress"):
-        if not isinstance(cfg.logger[k], bool):
-            raise ConfigError(f"logger.{k}={cfg.logger[k]!r}: expected true or false")
-    if cfg.name is not None and (not isinstance(cfg.name, str) or not cfg.name or "/" in cfg.name):
+    learner_device(cfg.device)
+    if cfg.name is not None and (not cfg.name or "/" in cfg.name):
         raise ConfigError(f"name={cfg.name!r}: expected a folder name without '/' (or null)")
-    return cfg
 
 
 def _check_backend(cfg: DictConfig) -> None:
     """``collection.backend`` / ``workers`` / ``ray_address``; with ``ray``, what it can run (checked
     without starting Ray; the cluster's size is checked when it is joined, before anything is built)."""
-    from fitrl.collectors.ray_collection import CPUS_PER_WORKER, check_address, import_ray
-
     co = cfg.collection
-    _choice("collection.backend", co.backend, COLLECTION_BACKENDS)
-    _int("collection.workers", co.workers, 1)
     try:
         check_address("collection.ray_address", co.ray_address)
     except ValueError as e:
@@ -359,8 +472,6 @@ def _check_backend(cfg: DictConfig) -> None:
 def variation_config(cfg: DictConfig):
     """The :class:`~fitrl.envs.variation.VariationConfig` of ``env.variation`` (+ overrides)."""
     over = to_container(cfg.env.variation_overrides) if cfg.env.variation_overrides is not None else {}
-    from fitrl.envs.variation import variation_from_name
-
     return variation_from_name(cfg.env.variation, over)
 
 
@@ -373,15 +484,11 @@ def episode_mm(cfg: DictConfig) -> dict[str, float | str]:
 
 def episode_config(cfg: DictConfig):
     """The :class:`~fitrl.envs.config.EpisodeConfig` of ``env.episode`` (ValueError naming a bad value)."""
-    from fitrl.envs.config import EpisodeConfig
-
     return EpisodeConfig.from_mm(**episode_mm(cfg))
 
 
 def batch_per_task(cfg: DictConfig) -> int:
     """Mini-batch per task: ``network.batch_per_task`` or the preset's."""
-    from fitrl.models.networks import NETWORK_PRESETS
-
     if cfg.network.batch_per_task is not None:
         return int(cfg.network.batch_per_task)
     return int(NETWORK_PRESETS[cfg.network.preset]["batch_per_task"])
