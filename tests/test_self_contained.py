@@ -108,13 +108,31 @@ def test_the_docs_that_code_cites_exist():
         assert (ROOT / "docs" / name).is_file(), name
 
 
-@pytest.mark.parametrize("heading", [
-    "## Hole and peg construction", "## Contact parameters", "## Suction cup and drive", "## F/T sensor placement",
-    "## The constant-controller probe", "## Realistic variation", "## Model", "### Batch groups",
-    "### The axial failure limit",
-])
-def test_simulator_sections_cited_by_code_exist(heading):
-    assert heading in (ROOT / "docs" / "simulator.md").read_text(encoding="utf-8").splitlines()
+#: ``docs/<page>.md, "Section"`` or ``docs/<page>.md ("Section")``, one or more quoted section names.
+SECTION_CITE = re.compile(r'docs/([\w-]+)\.md`?(?:,\s*|\s*\(\s*)((?:"[^"]+"(?:,\s*)?)+)')
+
+
+def section_citations(text: str) -> list[tuple[str, str]]:
+    """``(page, section name)`` for every quoted-section citation of a doc page in ``text``."""
+    return [(m.group(1), " ".join(name.split())) for m in SECTION_CITE.finditer(text)
+            for name in re.findall(r'"([^"]+)"', m.group(2))]
+
+
+def test_cited_doc_sections_exist():
+    """Every ``docs/<page>.md, "Section"`` cited in the scanned files starts a heading of that page."""
+    assert section_citations('docs/simulator.md, "A", "B c"; docs/x.md ("D")') == [
+        ("simulator", "A"), ("simulator", "B c"), ("x", "D")]
+    missing, cited = [], 0
+    for p in scanned_files():
+        for page, name in section_citations(p.read_text(encoding="utf-8", errors="replace")):
+            cited += 1
+            doc = ROOT / "docs" / f"{page}.md"
+            heads = ([line.lstrip("#").strip() for line in doc.read_text(encoding="utf-8").splitlines()
+                      if line.startswith("#")] if doc.is_file() else [])
+            if not any(h.startswith(name) for h in heads):
+                missing.append(f"{p.relative_to(ROOT)}: docs/{page}.md, {name!r}")
+    assert cited >= 10, cited  # the code does cite sections this way
+    assert not missing, "no such section:\n" + "\n".join(missing)
 
 
 def test_method_sections_cited_by_code_exist():
