@@ -48,7 +48,7 @@ GAIN_HIGH = torch.tensor([6e-5, 6e-5, 3e-5, 3.5e-2, 3.5e-2, 3.5e-2, 6e-2, 6e-2, 
 _GAIN_LOW_NP, _GAIN_HIGH_NP = GAIN_LOW.numpy(), GAIN_HIGH.numpy()  # views of the same memory
 
 #: FVFC-CP gains k̂: the best common constant set of a probe of constant gains
-#: (docs/simulator.md, "The constant-controller probe"), re-measured by benchmarks/tools/gain_search.py).
+#: (docs/simulator.md, "The constant-controller probe"), re-measured by benchmarks/tools/gain_search.py.
 DEFAULT_K_HAT = torch.tensor([1.4e-6, 1.4e-6, 6.0e-6, -0.017, -0.017, 0.031, 0.06, 0.06, 0.018, 0.018])
 
 #: fitrl's old "FBCC": FVFC-CP's force/moment compliance with k_V = 0 (no lateral cue off the chamfer);
