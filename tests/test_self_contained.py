@@ -43,6 +43,10 @@ ABSOLUTE_PATH = re.compile(
 KNOWN_ABSOLUTE_PATHS: frozenset[str] = frozenset({
 })
 
+#: Docs that still showed a local run folder when this test was written (both are generated: the default
+#: run's report and the results page, from result JSONs being cleaned); the set may only shrink.
+KNOWN_ABSOLUTE_PATHS_DOCS: frozenset[str] = frozenset({"docs/default_run_report.md", "docs/results.md"})
+
 
 def scanned_files() -> list[Path]:
     """Every file the citation check reads, sorted (repository-relative order)."""
@@ -160,3 +164,22 @@ def test_results_hold_no_absolute_paths():
         problems += [f"{f.name}: {p} = {s[:120]!r}" for p, s in hits[:3]]
     assert not problems, "absolute paths in results (record them relative to the repository):\n" + "\n".join(problems)
     assert not clean_but_listed, f"clean now, remove from KNOWN_ABSOLUTE_PATHS: {clean_but_listed}"
+
+
+def test_docs_show_no_local_paths():
+    """README.md and docs/*.md show commands and run folders relative to the repository, not /work/… paths."""
+    docs = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
+    problems, clean_but_listed = [], []
+    for p in docs:
+        if not p.is_file():
+            continue
+        rel = p.relative_to(ROOT).as_posix()
+        hits = [i for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
+                if ABSOLUTE_PATH.search(line)]
+        if rel in KNOWN_ABSOLUTE_PATHS_DOCS:
+            if not hits:
+                clean_but_listed.append(rel)
+            continue
+        problems += [f"{rel}:{i}" for i in hits]
+    assert not problems, "absolute local paths in docs:\n" + "\n".join(problems)
+    assert not clean_but_listed, f"clean now, remove from KNOWN_ABSOLUTE_PATHS_DOCS: {clean_but_listed}"
