@@ -14,7 +14,8 @@ default and of the paper-size actor; a batch's transfer and scheduling (the driv
 worker's ``next()`` minus that call's own duration on the worker). Peak resident memory per worker
 process and of this (driver) process.
 
-(3) ``projection``: with the learner's ms/update (``benchmarks/results/learner.json``) and each
+(3) ``projection``: with the learner's ms/update (the ``learner`` block of ``make bench``'s
+``benchmarks/results/bench_all.json``, written by :mod:`benchmarks.perf.run_all`) and each
 preset's ``utd``, the number of workers at which the learner becomes the bottleneck (:func:`projection`).
 
 (4) Training: the quick config (``configs/quick.yaml``) for ``--train-steps`` steps, ``backend=local``
@@ -58,7 +59,7 @@ from benchmarks import RESULTS
 from benchmarks.perf.ab import interleave, repeat, spread
 
 RESULT = RESULTS / "ray_collection.json"
-LEARNER = RESULTS / "learner.json"  # bench_learner.py: ms per update
+LEARNER = RESULTS / "bench_all.json"  # benchmarks.perf.run_all: its "learner" block holds the ms per update
 N_SLOTS = 8
 
 
@@ -226,7 +227,8 @@ def training(steps: int, eval_trials: int, seeds: list[int]) -> dict:
 
 def projection(coll: dict, learner_file: Path = LEARNER) -> dict:
     """Where the learner becomes the bottleneck, from this run's collection numbers and the learner's
-    measured ms/update (``benchmarks/results/learner.json``) at each preset's ``utd``.
+    measured ms/update at each preset's ``utd``: ``learner.<label>.mtsac.ms_per_update`` of ``learner_file``
+    (``make bench``'s ``bench_all.json``; label ``default``: 1 torch thread as ``fitrl train``, ``paper_threads2``).
 
     The RayCollector here is synchronous: a round is ``n k / r_w`` (every worker steps its ``n`` slots
     for ``k`` steps at ``r_w`` steps/s, all at once) + the batch overhead ``o`` + ``W n k x utd``
@@ -236,7 +238,7 @@ def projection(coll: dict, learner_file: Path = LEARNER) -> dict:
     """
     import json
 
-    learner = json.loads(learner_file.read_text())
+    learner = json.loads(learner_file.read_text())["learner"]
     k = max(coll["per_k"], key=int)
     row = coll["per_k"][k]
     n, kk = coll["slots"], int(k)
@@ -246,7 +248,7 @@ def projection(coll: dict, learner_file: Path = LEARNER) -> dict:
     o = row["ray1"]["batch_transfer"]["overhead_ms"]["median"]
     out: dict[str, Any] = {"frames_per_env": kk, "slots_per_worker": n, "worker_steps_per_s": round(r_w, 1),
                            "local_steps_per_s": r_local, "batch_overhead_ms": o, "presets": {}}
-    for preset, key, config in (("default", "default_threads1", None), ("paper", "paper_threads2", "paper")):
+    for preset, key, config in (("default", "default", None), ("paper", "paper_threads2", "paper")):
         t_upd = float(learner[key]["mtsac"]["ms_per_update"])
         utd = float(load_config(config, []).utd)
         push = (row["ray2"]["weight_push_ms"]["median"] if preset == "default"
