@@ -339,7 +339,7 @@ def test_evaluation_on_ray_equals_local_for_the_same_seeds(tmp_path, local_ray, 
 
 # ------------------------------------------------------------------------------ the projection in docs/ray.md
 def test_projection_puts_the_bottleneck_where_collection_and_updates_take_equal_time(tmp_path):
-    """benchmarks/ray_collection.py: W* workers collect a round in exactly the time its updates take."""
+    """benchmarks/perf/ray_collection.py: W* workers collect a round in exactly the time its updates take."""
     from benchmarks.perf import ray_collection as bench
 
     learner = tmp_path / "bench_all.json"  # make bench's summary: its learner block
