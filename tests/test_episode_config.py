@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from fitrl.envs.config import EpisodeConfig
-from fitrl.models.saved_actor import sim_config_from_meta
+from fitrl.episodes import sim_config_from_meta
 from fitrl.training.config import ConfigError, episode_config, load_config, validate_config
 from fitrl.training.factory import actor_meta, make_env, make_task_setup
 

@@ -8,7 +8,7 @@ import pytest
 import torch
 from tensordict import TensorDict
 
-from fitrl.collectors.rollout import rollout_steps, zero_policy
+from fitrl.episodes.rollout import rollout_steps, zero_policy
 from fitrl.envs import Task, VariationConfig
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_FBCC, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController

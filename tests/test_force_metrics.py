@@ -6,7 +6,7 @@ import pytest
 import torch
 from torchrl.envs import TransformedEnv
 
-from fitrl.collectors.rollout import episode_seed, run_episodes, summarise
+from fitrl.episodes.rollout import episode_seed, run_episodes, summarise
 from fitrl.envs import FitRange, PegInHoleEnv, Task, VariationConfig, decompose_fit_range
 from fitrl.envs.variation import FT_SENSOR, LEGACY_FT
 from fitrl.transforms.force import InsertionPointForce

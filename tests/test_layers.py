@@ -1,12 +1,14 @@
 """The package layout is the pipeline: no import arrow from a lower layer to a higher one, no cycles.
 
-Every ``import fitrl.…`` of every module counts, at module level and inside functions (a lazy import
-is still a dependency); only imports under ``if TYPE_CHECKING:`` are annotations and skipped.
+Every import of a fitrl module counts, absolute (``import fitrl.…``, ``from fitrl.… import``) or relative
+(``from . import x``, ``from ..envs import y``), at module level and inside functions (a lazy import is
+still a dependency); only imports under ``if TYPE_CHECKING:`` are annotations and skipped.
 """
 
 from __future__ import annotations
 
 import ast
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -14,8 +16,8 @@ import pytest
 PKG = Path(__file__).resolve().parents[1] / "fitrl"
 
 # low -> high; a module may import its own layer and the layers before it
-LAYERS = ["common", "envs", "transforms", "models", "collectors", "losses", "training", "evaluation",
-          "distillation", "report", "cli"]
+LAYERS = ["common", "envs", "transforms", "models", "collectors", "losses", "episodes", "training", "evaluation",
+          "distillation", "report", "pipeline", "cli"]
 TOP_FILES = {"__init__.py", "__main__.py"}
 
 
@@ -33,8 +35,25 @@ def _is_type_checking(node: ast.If) -> bool:
         isinstance(t, ast.Attribute) and t.attr == "TYPE_CHECKING")
 
 
-def _imports(path: Path) -> set[str]:
-    """Modules of fitrl that ``path`` imports (TYPE_CHECKING blocks excluded)."""
+def _package_of(path: Path, module: str) -> list[str]:
+    """The package a module's relative imports resolve against (``fitrl.a`` for ``fitrl/a/b.py`` and
+    for ``fitrl/a/__init__.py``)."""
+    parts = module.split(".")
+    return parts if path.name == "__init__.py" else parts[:-1]
+
+
+def _is_fitrl_module(name: str) -> bool:
+    rel = Path(*name.split(".")[1:]) if "." in name else Path()
+    return (PKG / rel).is_dir() or (PKG / rel).with_suffix(".py").exists()
+
+
+def _imports(path: Path, module: str | None = None) -> set[str]:
+    """Modules of fitrl that ``path`` imports, absolute or relative (TYPE_CHECKING blocks excluded).
+
+    ``from X import name`` counts ``X.name`` where that is a module or package of fitrl, else ``X``;
+    a relative ``X`` (``from . import a``, ``from ..envs import b``) is resolved against the module's
+    package first (``module``: the file's dotted name, default: from its place under fitrl/).
+    """
     tree = ast.parse(path.read_text())
     skip: set[int] = set()
     for node in ast.walk(tree):
@@ -47,14 +66,21 @@ def _imports(path: Path) -> set[str]:
             continue
         if isinstance(node, ast.Import):
             out.update(a.name for a in node.names if a.name.split(".")[0] == "fitrl")
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
-            if node.module.split(".")[0] != "fitrl":
-                continue
-            if node.module == "fitrl":
-                out.update(f"fitrl.{a.name}" for a in node.names if (PKG / a.name).exists()
-                           or (PKG / f"{a.name}.py").exists())
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                pkg = _package_of(path, module or _module_name(path))
+                if node.level > len(pkg):
+                    raise ValueError(f"{path}: relative import beyond the top package (level {node.level})")
+                base = pkg[:len(pkg) - node.level + 1]
+                target = ".".join(base + ([node.module] if node.module else []))
             else:
-                out.add(node.module)
+                target = node.module or ""
+            if target.split(".")[0] != "fitrl":
+                continue
+            subs = {f"{target}.{a.name}" for a in node.names if _is_fitrl_module(f"{target}.{a.name}")}
+            out.update(subs)
+            if len(subs) < len(node.names):  # some names are attributes of ``target`` itself
+                out.add(target)
     return out
 
 
@@ -74,6 +100,14 @@ def test_only_init_and_main_at_the_top():
     assert loose == [], f"modules at fitrl/'s top (move them into a layer package): {loose}"
     packages = sorted(p.name for p in PKG.iterdir() if p.is_dir() and (p / "__init__.py").exists())
     assert packages == sorted(LAYERS), f"packages {packages} != layers {sorted(LAYERS)}"
+
+
+def test_pyproject_lists_every_package():
+    """The wheel ships exactly the packages under fitrl/ (a package missing from the list is left out)."""
+    listed = tomllib.loads((PKG.parent / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"]
+    found = {_module_name(p.parent / "__init__.py") for p in PKG.rglob("__init__.py")}
+    code = {n for n in listed if not n.startswith("fitrl.configs")}
+    assert code == found, f"pyproject.toml packages: missing {sorted(found - code)}, stale {sorted(code - found)}"
 
 
 @pytest.mark.parametrize("pkg", LAYERS)
@@ -97,7 +131,9 @@ def test_no_import_from_a_higher_layer():
 
 def test_common_imports_nothing_of_fitrl():
     mods = _modules()
-    bad = {m: sorted(d) for m, d in mods.items() if m.startswith("fitrl.common") and d}
+    bad = {m: sorted(d for d in deps if d.split(".")[:2] != ["fitrl", "common"])
+           for m, deps in mods.items() if m.startswith("fitrl.common")}
+    bad = {m: d for m, d in bad.items() if d}
     assert not bad, bad
 
 
@@ -133,3 +169,26 @@ def test_the_check_catches_a_violation(tmp_path):
     bad.write_text("from fitrl.cli import main\nif TYPE_CHECKING:\n    import fitrl.report.build\n")
     assert _imports(bad) == {"fitrl.cli"}
     assert _layer("fitrl.envs.peg_env") < _layer("fitrl.cli")
+
+
+def test_relative_imports_are_resolved_against_the_package(tmp_path):
+    f = tmp_path / "suite.py"
+    f.write_text("from . import evaluate\nfrom ..envs import tasks\nfrom ..cli.run import main\n"
+                 "from .. import report\nfrom .force_metrics import *\n"
+                 "def lazy():\n    from ..distillation import trainer\n"
+                 "if TYPE_CHECKING:\n    from ..pipeline import x\n")
+    assert _imports(f, "fitrl.evaluation.suite") == {
+        "fitrl.evaluation.evaluate", "fitrl.envs.tasks", "fitrl.cli.run", "fitrl.report",
+        "fitrl.evaluation.force_metrics", "fitrl.distillation.trainer"}
+    init = tmp_path / "__init__.py"
+    init.write_text("from .evaluate import evaluate_method\nfrom ..cli import run\n")
+    assert _imports(init, "fitrl.evaluation") == {"fitrl.evaluation.evaluate", "fitrl.cli.run"}
+    # a relative import of a higher layer is caught like an absolute one
+    assert _layer("fitrl.distillation.trainer") > _layer("fitrl.evaluation.suite")
+
+
+def test_a_relative_import_above_the_top_package_is_an_error(tmp_path):
+    f = tmp_path / "x.py"
+    f.write_text("from .... import y\n")
+    with pytest.raises(ValueError, match="beyond the top package"):
+        _imports(f, "fitrl.envs.x")

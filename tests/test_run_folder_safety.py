@@ -354,7 +354,8 @@ def _distill_quick(run: Path, out: str, teacher: str = "best") -> dict:
 def _evaluate(run: Path, method: str, which: str):
     from fitrl.envs.variation import VariationConfig
     from fitrl.evaluation.evaluate import evaluate_method
-    from fitrl.models.saved_actor import policy_tasks, read_meta
+    from fitrl.episodes import policy_tasks
+    from fitrl.models.saved_actor import read_meta
 
     tasks = policy_tasks(read_meta(run), "train")[:1 if method == "fvfc-mtrl-pd" else None]
     return evaluate_method(method, tasks, 1, 0, VariationConfig.none(), vision="ground_truth", run_dir=str(run),

@@ -14,7 +14,8 @@ import torch
 import fitrl
 from fitrl.cli import main as cli_main
 from fitrl.training.config import ConfigError, load_config, load_saved_config
-from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env
+from fitrl.episodes import actor_policy, make_policy_env
+from fitrl.models.saved_actor import load_actor
 from fitrl.cli.train import run_train
 from fitrl.training.checkpoint import load_checkpoint
 

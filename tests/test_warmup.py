@@ -11,7 +11,7 @@ from tensordict import TensorDict
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.training.config import ConfigError, load_config, validate_config
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
-from fitrl.collectors.rollout import episode_seed, run_episodes
+from fitrl.episodes.rollout import episode_seed, run_episodes
 from fitrl.training.factory import make_warmup
 from fitrl.collectors.schedule import CollectionPolicy
 from fitrl.collectors.warmup import TwoPhaseWarmup

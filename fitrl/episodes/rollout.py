@@ -1,4 +1,4 @@
-"""Evaluation harness (paper §4.3–4.4): any method on any task set, trials in parallel envs.
+"""Seeded episodes of a policy (paper §4.3–4.4): any method on any task set, trials in parallel envs.
 
 Every method sees the same seeded episodes: trial k of task j always gets the episode seed
 ``episode_seed(seed, j, k)``, which fixes the initial misalignment and the per-episode variation.
@@ -44,12 +44,16 @@ Policy = Callable[[TensorDictBase], TensorDictBase]
 
 
 def episode_seed(seed: int, task_index: int, trial: int) -> int:
+    """The episode seed of trial ``trial`` of task ``task_index`` under run seed ``seed`` (62 bits of
+    BLAKE2b, so every method and every batching replays the same episode)."""
     h = hashlib.blake2b(f"{seed}/{task_index}/{trial}".encode(), digest_size=8).digest()
     return int.from_bytes(h, "little") >> 2
 
 
 @dataclass
 class EpisodeRecord:
+    """One episode of :func:`run_episodes`: outcome, return, steps and the force/moment maxima (module doc)."""
+
     task: str
     trial: int
     success: bool
@@ -67,6 +71,8 @@ class EpisodeRecord:
 
 @dataclass
 class CellResult:
+    """One cell (method × task) of :func:`summarise`: the per-task numbers of the paper's Tables 4–6."""
+
     method: str
     task: str
     trials: int
@@ -83,6 +89,7 @@ class CellResult:
     extra: dict = field(default_factory=dict)
 
     def row(self) -> dict:
+        """The JSON row (``fitrl evaluate --json``): the fields, ``extra`` merged in, no ``group`` if unset."""
         d = asdict(self)
         extra = d.pop("extra")
         if d["group"] is None:
@@ -223,6 +230,8 @@ def run_episodes(env, policy: Policy, seeds: Sequence[int], task_ids: Sequence[i
 
 
 def summarise(method: str, task: Task, recs: Sequence[EpisodeRecord], group: str | None = None) -> CellResult:
+    """The :class:`CellResult` of ``recs`` (episodes of ``task``): success rate, mean reward, force and
+    moment maxima and steps averaged over the successful episodes, failure counts by code."""
     ok = [r for r in recs if r.success]
 
     def mean_of(rows, k):

@@ -11,10 +11,11 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from fitrl.collectors.rollout import CellResult, evaluate_tasks, zero_policy
 from fitrl.envs.config import SimConfig
 from fitrl.envs.tasks import Task
 from fitrl.envs.variation import VariationConfig
+from fitrl.episodes import CellResult, EpisodeRecord, actor_policy, evaluate_tasks, make_policy_env, zero_policy
+from fitrl.models.saved_actor import load_actor
 from fitrl.training.factory import ALGO_METHODS
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import FVFCController
@@ -22,6 +23,7 @@ from fitrl.transforms.methods import method_spec
 
 
 def select_tasks(names: Sequence[str], all_tasks: Sequence[Task]) -> list[Task]:
+    """The tasks of ``all_tasks`` named ``names``, in that order (an unknown name is an error listing the known)."""
     by_name = {t.name: t for t in all_tasks}
     unknown = [n for n in names if n not in by_name]
     if unknown:
@@ -47,7 +49,7 @@ def check_run_method(method: str, meta: dict, run_dir) -> None:
 def evaluate_method(method: str, tasks: Sequence[Task], trials: int, seed: int, variation: VariationConfig,
                     vision: str = "analytic", run_dir: str | None = None, which: str = "best", k_hat=None,
                     keep_traces: bool = False, max_envs: int = 200, groups: Sequence[str] | None = None,
-                    config: SimConfig | None = None):
+                    config: SimConfig | None = None) -> tuple[list[CellResult], list[EpisodeRecord]]:
     """Evaluate one method on ``tasks``; learned methods load their actor (and controller) from ``run_dir``.
 
     A multi-task actor (fvfc-mtrl) is given the task id, so ``tasks`` must be its training task list.
@@ -58,8 +60,6 @@ def evaluate_method(method: str, tasks: Sequence[Task], trials: int, seed: int, 
     if spec.learned:
         if run_dir is None:
             raise ValueError(f"method {method!r} is learned: give its run folder (--run RUN_DIR)")
-        from fitrl.models.saved_actor import actor_policy, load_actor, make_policy_env
-
         actor, meta = load_actor(run_dir, which)
         check_run_method(method, meta, run_dir)
         pol = actor_policy(actor, meta)
@@ -83,6 +83,7 @@ def evaluate_method(method: str, tasks: Sequence[Task], trials: int, seed: int, 
 
 
 def format_rows(rows: Sequence[dict]) -> str:
+    """The rows of :meth:`~fitrl.episodes.CellResult.row` as the fixed-width table ``fitrl evaluate`` prints."""
     head = (f"{'method':<13}{'task':<6}{'n':>4}{'success':>9}{'reward':>9}{'|Fx|':>7}{'|Fy|':>7}{'|Fz|':>7}"
             f"{'|Mx|':>8}{'|My|':>8}{'|Mz|':>8}{'steps':>7}")
     out = [head, "-" * len(head)]
@@ -99,4 +100,4 @@ def format_rows(rows: Sequence[dict]) -> str:
 
 
 
-__all__ = ["CellResult", "evaluate_method", "format_rows", "select_tasks"]
+__all__ = ["RUN_METHOD", "check_run_method", "evaluate_method", "format_rows", "select_tasks"]

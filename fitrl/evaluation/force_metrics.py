@@ -1,12 +1,12 @@
 """The force metric of the paper's Tables 4–5 as the seed tables report it: one number per axis group.
 
-Each evaluation row (``fitrl evaluate --json``, :class:`fitrl.collectors.rollout.CellResult`) holds per
+Each evaluation row (``fitrl evaluate --json``, :class:`fitrl.episodes.CellResult`) holds per
 axis the mean, over its successful episodes, of the per-episode maximum of the mean-filtered wrench at
 O_P (``max_force_n``, ``max_moment_nm``). :func:`force_means` averages those over the named cells and
 over the axes of each group of :data:`FORCE_METRICS`: lateral |F_x|, |F_y|; axial |F_z|; moments |M_x|,
 |M_y|, |M_z|.
 
-Example:
+Examples:
     >>> row = {"task": "T1", "max_force_n": [0.3, 0.5, 2.0], "max_moment_nm": [0.006, 0.009, 0.003]}
     >>> {k: round(v, 4) for k, v in force_means([row], ["T1"]).items()}
     {'lateral_n': 0.4, 'axial_n': 2.0, 'moment_nm': 0.006}

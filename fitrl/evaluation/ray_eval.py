@@ -3,7 +3,7 @@
 A cell is one :func:`fitrl.evaluation.evaluate.evaluate_method` call, and each worker makes exactly
 that call: the same tasks in the same order (the task index ``j`` the multi-task actor's one-hot and
 the episode seeds ``episode_seed(seed, j, k)`` are built on), the same trials, env batches and
-policy. So the rows (:class:`~fitrl.collectors.rollout.CellResult`) and episode records are those of
+policy. So the rows (:class:`~fitrl.episodes.CellResult`) and episode records are those of
 the local evaluation for the same seeds, whichever worker or node ran them (``tests/test_ray.py``
 checks equality on both a constant-gain and a learned method). Cells run in parallel; one cell is
 not split (a split would change the env batches a learned actor sees, not the seeds).
@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from fitrl.collectors.rollout import CellResult, EpisodeRecord
+from fitrl.episodes import CellResult, EpisodeRecord
 from fitrl.envs.tasks import Task
 from fitrl.envs.variation import VariationConfig
 

@@ -19,9 +19,11 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from fitrl.envs.tasks import FitRange, batch_groups, decompose_fit_range, fit_sweep
-from fitrl.envs.variation import VariationConfig
-from fitrl.evaluation.evaluate import evaluate_method
 from fitrl.common.io import atomic_write, json_safe, write_json_atomic
+from fitrl.envs.variation import VariationConfig
+from fitrl.episodes import sim_config_from_meta
+from fitrl.evaluation.evaluate import evaluate_method
+from fitrl.models.saved_actor import read_meta
 
 TRACE_TASKS = ("T2", "T3")  # Fig. 9: one trial per method under the same initial error
 
@@ -73,8 +75,6 @@ def evaluate_part(root: str | Path, cfg, method: str, echo: Callable = print) ->
     kw = dict(seed=int(cfg.seed), variation=variation, vision=str(cfg.vision))
     if method not in LEARNED and _has_actor(root / "mtrl"):
         # a constant baseline runs the episodes the teachers were trained on (env.episode of their config)
-        from fitrl.models.saved_actor import read_meta, sim_config_from_meta
-
         kw["config"] = sim_config_from_meta(read_meta(root / "mtrl"))
     trials = int(cfg.trials)
     traces = part["traces"]

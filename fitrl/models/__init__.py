@@ -1,4 +1,5 @@
-"""Actor and critic networks (shared LSTM/MLP stack encoders) and actors saved on disk with the env they expect."""
+"""Actor and critic networks (shared LSTM/MLP stack encoders) and actors saved on disk (weights + the meta
+that describes them; the env that meta describes is built by :mod:`fitrl.episodes`)."""
 
 from fitrl.models.networks import NETWORK_PRESETS, make_actor, make_qvalue, network_kwargs
 

@@ -11,10 +11,12 @@ how to rebuild the actor and the env it acts in::
      "weights": {"final": {"file", "step"}, "best": {"file", "step", "mean_success"}},
      "buffers": "buffers/step_…" (saved replay buffers, for distillation), "run_dir"}
 
-Example:
-    >>> actor, meta = load_actor("runs/my-run")                       # doctest: +SKIP
-    >>> env = make_policy_env(meta, num_envs=4, seed=0)               # doctest: +SKIP
-    >>> td = actor_policy(actor, meta)(env.reset())                   # doctest: +SKIP
+The env and controller the meta describes, and the actor as a policy, are built by
+:mod:`fitrl.episodes.policy_env`.
+
+Examples:
+    >>> actor, meta = load_actor("runs/my-run", which="best")         # doctest: +SKIP
+    >>> best_step = meta["weights"]["best"]["step"]                   # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -22,27 +24,24 @@ from __future__ import annotations
 import os
 import pickle
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any, Sequence
 
 import torch
 
-from fitrl.common.io import read_json_object, save_torch_atomic, write_json_atomic
-from tensordict import TensorDictBase
-from torchrl.envs import ExplorationType, set_exploration_type
-
 import fitrl
+from fitrl.common.io import read_json_object, save_torch_atomic, write_json_atomic
+from fitrl.models.networks import make_actor
 
 __all__ = [
     "META_FILE",
-    "actor_policy",
-    "controller_from_meta",
+    "WEIGHT_FILES",
+    "build_actor",
     "load_actor",
     "load_tensor_file",
-    "make_policy_env",
-    "policy_tasks",
     "read_meta",
+    "read_task_agnostic_meta",
     "save_actor",
-    "sim_config_from_meta",
+    "task_agnostic_problems",
 ]
 
 META_FILE = "actor_meta.json"
@@ -131,17 +130,15 @@ def task_agnostic_problems(run_dirs: Sequence[str | os.PathLike]) -> list[str]:
     return problems
 
 
-def build_actor(meta: dict):
+def build_actor(meta: dict) -> torch.nn.Module:
     """A fresh actor with the architecture ``meta`` describes (random weights)."""
-    from fitrl.models.networks import make_actor
-
     net = dict(meta["network"])
     if "mlp_hidden" in net:
         net["mlp_hidden"] = tuple(net["mlp_hidden"])
     return make_actor(tuple(meta["obs_shape"]), int(meta["action_dim"]), **net)
 
 
-def load_actor(run_dir: str | os.PathLike, which: str = "final"):
+def load_actor(run_dir: str | os.PathLike, which: str = "final") -> tuple[torch.nn.Module, dict]:
     """Rebuild the actor saved by ``fitrl train`` in ``run_dir``: returns ``(actor, meta)``.
 
     ``which``: ``"final"`` (``actor.pt``, the end of training) or ``"best"`` (``actor_best.pt``, the
@@ -168,81 +165,3 @@ def load_actor(run_dir: str | os.PathLike, which: str = "final"):
                          f"{advice}") from None
     actor.eval()
     return actor, meta
-
-
-def actor_policy(actor, meta: dict | None = None) -> Callable[[TensorDictBase], TensorDictBase]:
-    """A deterministic policy ``td -> td`` (writes ``"action"``, the tanh of the Gaussian mode).
-
-    Usable as a policy for :func:`fitrl.collectors.rollout.run_episodes` / ``evaluate_tasks``.
-    """
-    obs_shape = tuple(meta["obs_shape"]) if meta else None
-
-    def policy(td: TensorDictBase) -> TensorDictBase:
-        obs = td.get("observation")
-        if obs_shape is not None and tuple(obs.shape[-2:]) != obs_shape:
-            raise ValueError(f"observation shape {tuple(obs.shape[-2:])} does not match the actor's "
-                             f"{obs_shape} (task encoding / frames / task set differ?)")
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            out = actor(td.select(*actor.in_keys))
-        td.set("action", out.get("action"))
-        return td
-
-    return policy
-
-
-def policy_tasks(meta: dict, which: str = "eval"):
-    """The :class:`~fitrl.envs.Task` list the actor was trained (``"train"``) or evaluated on."""
-    from fitrl.envs.tasks import FitRange, decompose_fit_range
-
-    lo, hi = meta["fit"]["range_mm"]
-    subtasks = {t.name: t for t in decompose_fit_range(FitRange(lo * 1e-3, hi * 1e-3), int(meta["fit"]["n_subtasks"]))}
-    names = meta["eval_tasks" if which == "eval" else "train_tasks"]
-    if which == "train" and meta["algo"] == "dr":
-        from dataclasses import replace
-
-        whole = decompose_fit_range(FitRange(lo * 1e-3, hi * 1e-3), 1)[0]
-        return [replace(whole, name=names[0])]
-    return [subtasks[n] for n in names]
-
-
-def controller_from_meta(meta: dict):
-    """The :class:`~fitrl.transforms.controller.FVFCController` the actor was trained with."""
-    from fitrl.envs.config import SimConfig
-    from fitrl.transforms.controller import FVFCController
-
-    c, sim = meta["controller"], SimConfig()
-    return FVFCController(mode=c["mode"], k_hat=torch.tensor(c["k_hat"], dtype=torch.float32),
-                          action_map=c["action_map"], residual_fraction=float(c["residual_fraction"]),
-                          m_per_px=1e-3 / sim.camera.scale_px_per_mm, peg_height=sim.geometry.peg_height)
-
-
-def sim_config_from_meta(meta: dict):
-    """The :class:`~fitrl.envs.config.SimConfig` the actor was trained in: its episode geometry
-    (``meta["env"]["episode"]``, mm; the defaults where a meta has none)."""
-    from fitrl.envs.config import EpisodeConfig, SimConfig
-
-    return SimConfig(episode=EpisodeConfig.from_mm(**(meta.get("env", {}).get("episode") or {})))
-
-
-def make_policy_env(meta: dict, tasks: Sequence | None = None, num_envs: int = 1, *, seed: int | None = None,
-                    vision: str | None = None, variation=None, **kwargs):
-    """The agent env the actor expects (controller, frames, task encoding, episode geometry of ``meta``).
-
-    ``tasks`` defaults to the evaluation tasks; for a multi-task actor it must be the training task
-    list (the one-hot indexes it). ``vision``/``variation`` default to the training ones.
-    """
-    from fitrl.transforms.agent_env import make_agent_env
-
-    if tasks is None:
-        tasks = policy_tasks(meta, "eval")
-    if meta["task_encoding"] and [t.name for t in tasks] != list(meta["train_tasks"]):
-        raise ValueError(f"a multi-task actor needs its training task list {meta['train_tasks']} (the one-hot "
-                         f"indexes it), got {[t.name for t in tasks]}")
-    if variation is None:
-        from fitrl.envs.variation import variation_from_name
-
-        variation = variation_from_name(meta["env"]["variation"], meta["env"].get("variation_overrides") or {})
-    return make_agent_env(list(tasks), num_envs, controller=controller_from_meta(meta),
-                          vision=vision or meta["env"]["vision"], variation=variation,
-                          frames=int(meta["env"]["frames"]), task_encoding=bool(meta["task_encoding"]),
-                          seed=seed, **{"config": sim_config_from_meta(meta), **kwargs})

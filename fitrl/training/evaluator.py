@@ -7,8 +7,7 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig
 
-from fitrl.collectors.rollout import evaluate_tasks
-from fitrl.models.saved_actor import actor_policy, make_policy_env
+from fitrl.episodes import actor_policy, evaluate_tasks, make_policy_env
 
 __all__ = ["EvalRunner"]
 
