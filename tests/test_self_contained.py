@@ -45,7 +45,7 @@ KNOWN_ABSOLUTE_PATHS: frozenset[str] = frozenset({
 
 #: Docs that still showed a local run folder when this test was written (both are generated: the default
 #: run's report and the results page, from result JSONs being cleaned); the set may only shrink.
-KNOWN_ABSOLUTE_PATHS_DOCS: frozenset[str] = frozenset({"docs/default_run_report.md", "docs/results.md"})
+KNOWN_ABSOLUTE_PATHS_DOCS: frozenset[str] = frozenset()
 
 
 def scanned_files() -> list[Path]:

@@ -27,7 +27,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from fitrl.common.provenance import write_result
+from fitrl.common.provenance import relative_paths, write_result
 from benchmarks import ROOT
 
 
@@ -79,7 +79,7 @@ def copy_report(run: Path, dest: Path, json_path: Path, result: dict) -> Path:
             f"Every number below is in `{where}`.", ""]
     body = (src / "report.md").read_text().splitlines()
     out = dest / "default_run_report.md"
-    out.write_text("\n".join(head + body) + "\n")
+    out.write_text(relative_paths("\n".join(head + body) + "\n"))  # the run folder: relative to the repo
     return out
 
 
