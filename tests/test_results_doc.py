@@ -50,3 +50,12 @@ def test_percent_format(x: float | None, text: str) -> None:
 @pytest.mark.parametrize("x, text", [(-0.08250000000000002, "−8.25"), (0.01, "+1"), (0.0, "+0"), (-1e-9, "+0")])
 def test_points_format(x: float, text: str) -> None:
     assert results_doc.pts(x) == text
+
+
+def test_other_default_runs_side_by_side(tmp_path: Path) -> None:
+    for name in (results_doc.DEFAULT_RUN, results_doc.SEED_TABLE):
+        shutil.copy(RESULTS / name, tmp_path / name)
+    assert "## Every default-run result" not in results_doc.render(tmp_path)     # one run: no comparison
+    shutil.copy(RESULTS / results_doc.DEFAULT_RUN, tmp_path / "default_run_smooth_l1.json")
+    page = results_doc.render(tmp_path).split("## Every default-run result", 1)[1].split("\n## ", 1)[0]
+    assert page.count("| `benchmarks/results/default_run") == 2 and "default_run_smooth_l1.json" in page

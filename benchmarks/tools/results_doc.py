@@ -1,7 +1,7 @@
 """Write ``docs/results.md`` from the result JSONs under ``benchmarks/results/`` (so the page cannot drift).
 
 Tables: the default run (``default_run.json``: success per method beside the paper's Table 3 mean,
-control steps, wall-clock and memory per stage), every default-run result side by side, the seed table
+control steps, wall-clock and memory per stage), other default-run results side by side, the seed table
 (``seeds_default_l2.json``: per seed teacher, student, groups, fit sweep, DR, PD − DR, forces), every
 seed table side by side (``seeds_*.json``), and the observed-depth oracle schedule
 (``oracle_schedule_observed*_switch*.json``). Each table names its file and the commit and date of that
@@ -110,8 +110,12 @@ def default_run(results: Path) -> list[str]:
 
 
 def default_runs(results: Path) -> list[str]:
+    """Every ``default_run*.json`` side by side (nothing when the default run is the only one)."""
+    files = sorted(results.glob("default_run*.json"))
+    if len(files) < 2:
+        return []
     rows = []
-    for f in sorted(results.glob("default_run*.json")):
+    for f in files:
         d = json.loads(f.read_text())
         pd = d["subtasks"]["fvfc-mtrl-pd"]
         g = d.get("groups", {}).get("fvfc-mtrl-pd")
