@@ -46,7 +46,7 @@ def test_installed_package_loads_named_configs_from_anywhere(wheel_install, tmp_
     code = ("import fitrl, fitrl.training.config as c; "
             "assert fitrl.__file__.startswith({t!r}), fitrl.__file__; "
             "print(c.config_dir()); cfg = c.load_config('quick'); print(cfg.total_steps); "
-            "from fitrl.cli.run import load_run_config; print(load_run_config('quick').train.config)"
+            "from fitrl.pipeline import load_run_config; print(load_run_config('quick').train.config)"
             ).format(t=str(wheel_install))
     r = _run_isolated(wheel_install, code, tmp_path)
     assert r.returncode == 0, r.stderr

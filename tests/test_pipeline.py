@@ -9,20 +9,10 @@ import json
 
 import pytest
 
-from fitrl.cli.run import (
-    ORDERS,
-    STAGES,
-    TAIL,
-    StageLog,
-    _record_stages,
-    job_record_file,
-    load_run_config,
-    pipeline_jobs,
-    run_job,
-    run_pipeline,
-    training_runs,
-    validate_run_config,
-)
+from fitrl.pipeline.config import load_run_config, training_runs, validate_run_config
+from fitrl.pipeline.jobs import ORDERS, TAIL, job_record_file, pipeline_jobs, record_stages, run_job
+from fitrl.pipeline.run import run_pipeline
+from fitrl.pipeline.stages import STAGES, StageLog
 from fitrl.training.config import ConfigError, load_config
 
 STAGE_INFO = {"physics": {"r2", "slope_n_per_mm"}, "train": {"env_steps", "final_eval"},
@@ -115,11 +105,11 @@ def test_stage_entries_come_from_job_records_in_stage_order(tmp_path):
              "train-mdrl-T1": {"env_steps": 600, "final_eval": 0.0}}
     for t0, name in enumerate(["physics", "train-dr", "train-mdrl-T1"]):
         _fake_record(tmp_path, name, next(j.stage for j in plan if j.name == name), infos[name], t0)
-    _record_stages(tmp_path, plan, log)
+    record_stages(tmp_path, plan, log)
     assert list(log.data) == ["physics"]  # train (MTRL) not finished: later stages wait, as in stages.json's order
     _fake_record(tmp_path, "train-mtrl", "train", {"env_steps": 1504, "final_eval": 0.25}, 5)
     _fake_record(tmp_path, "train-mdrl-T4", "baselines", {"env_steps": 600, "final_eval": 1.0}, 3)
-    _record_stages(tmp_path, plan, log)
+    record_stages(tmp_path, plan, log)
     assert list(log.data) == ["physics", "train", "baselines"]
     b = json.loads((tmp_path / "stages.json").read_text())["baselines"]
     assert b["info"] == {"dr": 0.5, "mdrl-T1": 0.0, "mdrl-T4": 1.0}
@@ -151,8 +141,7 @@ def test_a_restarted_parallel_run_skips_finished_jobs(tmp_path, monkeypatch):
     """Jobs with a record (finished before a kill) are not started again; their stages are recorded at
     once; the rest go to the runner (trainings resume from their checkpoints inside their job), then
     the tail runs in this process."""
-    import fitrl.cli.run as R
-    import fitrl.common.jobs as J
+    import fitrl.pipeline.jobs as R
 
     cfg = load_run_config("quick", [f"runs_dir={tmp_path}", "jobs=2"])
     root = tmp_path / "quick"
@@ -160,7 +149,7 @@ def test_a_restarted_parallel_run_skips_finished_jobs(tmp_path, monkeypatch):
         _fake_record(root, name, stage, {"r2": 1.0, "slope_n_per_mm": 70.0} if name == "physics"
                      else {"env_steps": 1504, "final_eval": 0.5}, t0)
     seen, tail = {}, []
-    monkeypatch.setattr(J, "run_jobs", lambda jobs, n, done, **kw: seen.update(jobs=[j.name for j in jobs], done=done))
+    monkeypatch.setattr(R, "run_jobs", lambda jobs, n, done, **kw: seen.update(jobs=[j.name for j in jobs], done=done))
     monkeypatch.setattr(R, "run_job", lambda root, cfg, name, echo: tail.append(name))
     log = StageLog(root)
     R.run_parallel(root, cfg, log, echo=lambda m: None)

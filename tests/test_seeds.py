@@ -78,7 +78,7 @@ def test_force_comparison_names_the_seeds_where_pd_is_lowest_and_pd_minus_dr():
 
 
 def test_dr_runs_get_exactly_the_training_fitrl_run_gives_dr():
-    from fitrl.cli.run import load_run_config, training_runs
+    from fitrl.pipeline.config import load_run_config, training_runs
 
     assert seeds.dr_training("default", [], 3) == training_runs(load_run_config("default", ["seed=3"]))["dr"]
     assert seeds.dr_training("default", ["utd=0.5"], 1)[0] == "utd=0.5"

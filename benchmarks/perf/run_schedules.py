@@ -45,7 +45,7 @@ def _success(root: Path) -> dict[str, float]:
 def idle_estimate(config: str, overrides: list[str], order: str, cores: int, cpu_s: dict[str, float]) -> float:
     """Makespan of the job graph on ``cores`` free cores, greedy in priority order, each job lasting
     ``cpu_s[job]``; the in-process tail (merge, report) after everything else."""
-    from fitrl.cli.run import TAIL, load_run_config, pipeline_jobs
+    from fitrl.pipeline import TAIL, load_run_config, pipeline_jobs
 
     plan = [j for j in pipeline_jobs(load_run_config(config, overrides), order) if j.name not in TAIL]
     end: dict[str, float] = {}
@@ -67,7 +67,7 @@ def idle_estimate(config: str, overrides: list[str], order: str, cores: int, cpu
 def run_one(name: str, config: str, runs_dir: Path, overrides: list[str]) -> dict:
     jobs, order = SCHEDULES[name]
     over = [f"runs_dir={runs_dir}", f"name={name}", f"jobs={jobs}", *overrides]
-    code = ("import sys; from fitrl.cli.run import run_pipeline; "
+    code = ("import sys; from fitrl.pipeline import run_pipeline; "
             f"run_pipeline({config!r}, {over!r}, echo=lambda m: print(m, file=sys.stderr), order={order!r})")
     load0 = os.getloadavg()
     before = resource.getrusage(resource.RUSAGE_CHILDREN)

@@ -161,7 +161,7 @@ def _py(*args: str) -> tuple[str, ...]:
 def dr_training(config: str, overrides: list[str], seed: int) -> list[str]:
     """``fitrl train`` overrides of seed ``seed``'s DR run: exactly what ``fitrl run`` gives DR
     (``baselines.dr`` of ``configs/run/default.yaml``, MTRL's env-step budget; fixed subtask fits)."""
-    from fitrl.cli.run import load_run_config, training_runs
+    from fitrl.pipeline.config import load_run_config, training_runs
 
     cfg = load_run_config("default", [f"seed={seed}", f"train.config={config}", f"train.overrides={list(overrides)!r}",
                                       "baselines.dr.enabled=true"])

@@ -1,9 +1,10 @@
 """``fitrl run-job ROOT NAME``: one job of a parallel ``fitrl run`` (what its scheduler starts).
 
 ``ROOT`` is a ``fitrl run`` folder (its ``run_config.yaml`` is the config); ``NAME`` one of its jobs
-(:func:`fitrl.cli.run.pipeline_jobs`: ``physics``, ``train-mtrl``, ``train-dr``, ``distill``,
+(:func:`fitrl.pipeline.jobs.pipeline_jobs`: ``physics``, ``train-mtrl``, ``train-dr``, ``distill``,
 ``eval-<method>``, ``eval-merge``, ``report``, …). Finished work is skipped, a training with a
-checkpoint resumes; the job's record goes to ``ROOT/jobs/NAME.json``.
+checkpoint resumes; the job's record goes to ``ROOT/jobs/NAME.json``. The job holds ``ROOT``'s lock, or
+shares it with the ``fitrl run`` that started it (:mod:`fitrl.common.lock`).
 
     python -m fitrl run-job runs/quick train-dr --sim-threads 1
 """
@@ -15,8 +16,9 @@ import json
 import sys
 from pathlib import Path
 
-from omegaconf import OmegaConf
-
+from fitrl.common.lock import check_free, hold
+from fitrl.pipeline.config import load_saved_run_config
+from fitrl.pipeline.jobs import run_job
 from fitrl.training.config import ConfigError
 
 __all__ = ["add_parser", "limit_sim_threads"]
@@ -37,17 +39,16 @@ def limit_sim_threads(n: int) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from fitrl.cli.run import run_job
-
     root = Path(args.root)
     saved = root / "run_config.yaml"
     if not saved.exists():
         raise ConfigError(f"{root} is not a fitrl run folder (no run_config.yaml)")
-    cfg = OmegaConf.load(saved)
-    OmegaConf.set_struct(cfg, True)
+    check_free(root)
+    cfg = load_saved_run_config(saved)
     if args.sim_threads is not None:
         limit_sim_threads(args.sim_threads)
-    info = run_job(root, cfg, args.name, echo=lambda m: print(m, file=sys.stderr, flush=True))
+    with hold(root):
+        info = run_job(root, cfg, args.name, echo=lambda m: print(m, file=sys.stderr, flush=True))
     print(json.dumps(info, default=str))
     return 0
 
