@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import time
+from contextlib import ExitStack
 from pathlib import Path
 
 import torch
@@ -27,6 +28,7 @@ from fitrl.collectors.replay import load_task_buffers
 from fitrl.distillation.trainer import dataset_from_buffers, label_with_teacher, train_student
 from fitrl.models.networks import make_actor, network_kwargs
 from fitrl.common.io import write_json_atomic
+from fitrl.common.lock import check_free, hold
 from fitrl.models.saved_actor import load_actor, make_policy_env, policy_tasks, save_actor
 from fitrl.training.logs import RunLogger
 from fitrl.transforms.task_encoding import strip_task_encoding
@@ -118,13 +120,26 @@ def distill(run_dir: str | Path, out: str = "student", epochs: int = 60, batch_s
             patience: int = 8, val_fraction: float = 0.1, seed: int = 0, dagger_rounds: int = 0,
             dagger_episodes: int = 25, network: dict | None = None, teacher: str = "best",
             max_samples: int | None = None) -> dict:
-    """Run the distillation stage; returns the summary written to ``<out>/distill.json``."""
-    run_dir = Path(run_dir)
+    """Run the distillation stage; returns the summary written to ``<out>/distill.json``.
+
+    The teacher run folder is held (:mod:`fitrl.common.lock`) from the first write to the end: a
+    second distillation, or a training still writing the teachers, is refused naming its PID."""
+    with ExitStack() as lock:
+        return _distill(lock, Path(run_dir), out, epochs, batch_size, lr, patience, val_fraction, seed,
+                        dagger_rounds, dagger_episodes, network, teacher, max_samples)
+
+
+def _distill(lock: ExitStack, run_dir: Path, out: str, epochs: int, batch_size: int, lr: float, patience: int,
+             val_fraction: float, seed: int, dagger_rounds: int, dagger_episodes: int, network: dict | None,
+             teacher: str, max_samples: int | None) -> dict:
     if not run_dir.is_dir():
         raise FileNotFoundError(f"run folder {run_dir} does not exist")
+    check_free(run_dir)
     out_dir = student_dir(run_dir, out)
     teacher_actor, meta = load_actor(run_dir, teacher)
     _check_teacher(run_dir, meta)
+    lock.enter_context(hold(run_dir))  # read-only checks passed: from here on this process writes
+    student_dir(run_dir, out)  # again, under the lock
     torch.manual_seed(seed)
     t0 = time.time()
     buffers = load_task_buffers(run_dir / meta["buffers"], storage="lazy")

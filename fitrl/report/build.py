@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from fitrl.common.io import first_bad_jsonl_line, read_json_object, write_text_atomic
+from fitrl.common.lock import check_free, hold
 from fitrl.report import paper_numbers as P
 from fitrl.report.figures import fig7, fig8, fig9, fig10, fig_sweep
 from fitrl.report.tables import budgets, force_table, load_results, summary_table, table3, table6
@@ -57,10 +58,18 @@ def check_inputs(root: Path) -> None:
 
 
 def write_report(root: str | Path) -> Path:
+    """``root/report/report.md`` (Tables 3-6) and the figures; every input is read and checked first,
+    then the run folder is held (:mod:`fitrl.common.lock`) while the report is written."""
     root = Path(root)
+    check_free(root)
     res = load_results(root)
     check_inputs(root)
     budget = budgets(root)  # reads (and checks) the run summaries before anything is written
+    with hold(root):
+        return _write_report(root, res, budget)
+
+
+def _write_report(root: Path, res: dict, budget: dict) -> Path:
     out = root / "report"
     out.mkdir(exist_ok=True)
     figs = [fig7(root, out), fig8(root, out), fig9(root, out), fig10(root, out), fig_sweep(res, out)]

@@ -3,7 +3,9 @@
 :func:`new_run` creates a run folder (never over an existing one), :func:`resume_run` reloads one and
 checks the config hash and fitrl version, :func:`restart_run` moves a run folder aside (never deletes
 it) so that the same run can start again, :func:`run_train` does one of them and then
-:func:`~fitrl.training.loop.train` (what ``fitrl train`` and ``fitrl run`` call).
+:func:`~fitrl.training.loop.train` (what ``fitrl train`` and ``fitrl run`` call). One process at a time
+writes a run folder: :func:`run_train` holds its lock (:mod:`fitrl.common.lock`) from the first write
+to the end, and a second one exits at once naming the holder's PID.
 
 Nothing read from a run folder can run code: configs are YAML (OmegaConf's safe loader), logs and
 metadata JSON / CSV text, checkpoints ``torch.load(weights_only=True)``, replay buffers raw bytes
@@ -26,6 +28,7 @@ from omegaconf import DictConfig, OmegaConf
 
 import fitrl
 from fitrl.common.io import first_bad_jsonl_line, read_json_object, write_json_atomic, write_text_atomic
+from fitrl.common.lock import LOCK_NAME, check_free, hold
 from fitrl.training.checkpoint import check_compatible, load_checkpoint, restart_advice
 from fitrl.training.config import (
     ConfigError,
@@ -37,7 +40,7 @@ from fitrl.training.config import (
 )
 from fitrl.training.loop import train
 
-__all__ = ["check_run_files", "default_run_name", "new_run", "restart_run", "resume_run", "run_train"]
+__all__ = ["check_run_files", "default_run_name", "new_run", "plan_new_run", "restart_run", "resume_run", "run_train"]
 
 
 def default_run_name(cfg: DictConfig, config_name: str | None = None) -> str:
@@ -46,25 +49,36 @@ def default_run_name(cfg: DictConfig, config_name: str | None = None) -> str:
     return f"{config_name or 'default'}-{cfg.algo}{task}-s{cfg.seed}-{stamp}"
 
 
-def new_run(cfg: DictConfig, run_dir: str | Path | None = None, config_name: str | None = None) -> Path:
-    """Validate ``cfg`` and create its run folder (error if it exists); writes ``config.yaml``."""
+def plan_new_run(cfg: DictConfig, run_dir: str | Path | None = None, config_name: str | None = None) -> Path:
+    """Validate ``cfg`` and return its new run folder (``run_dir``, or ``runs_dir/name``); refuses a folder
+    that exists and holds anything but a lock file, or that another process holds. Reads only."""
     validate_config(cfg)
     if run_dir is None:
         name = cfg.name or default_run_name(cfg, config_name)
         run_dir = Path(cfg.runs_dir) / name
     run_dir = Path(run_dir)
-    if run_dir.exists() and (not run_dir.is_dir() or any(run_dir.iterdir())):
+    check_free(run_dir)
+    if run_dir.exists() and (not run_dir.is_dir() or any(p.name != LOCK_NAME for p in run_dir.iterdir())):
         if (run_dir / "checkpoints" / "last.pt").exists():
             raise ConfigError(f"run folder {run_dir} already exists: continue it with `fitrl train --resume "
                               f"{run_dir}`, start it again with `fitrl train --restart {run_dir}`, or pick "
                               "another name=… / --run-dir")
         raise ConfigError(f"run folder {run_dir} already exists and holds no checkpoint (killed before its first "
                           f"one?): {restart_advice(run_dir)}, or pick another name=… / --run-dir")
+    return run_dir
+
+
+def new_run(cfg: DictConfig, run_dir: str | Path | None = None, config_name: str | None = None) -> Path:
+    """Validate ``cfg`` and create its run folder (error if it exists, :func:`plan_new_run`); writes
+    ``config.yaml`` and ``run.json`` under the folder's lock."""
+    run_dir = plan_new_run(cfg, run_dir, config_name)
     run_dir.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
-    write_json_atomic(run_dir / "run.json", {"fitrl_version": fitrl.__version__, "config_hash": config_hash(cfg),
-                                             "config_name": config_name or "default",
-                                             "created": datetime.now().isoformat(timespec="seconds")})
+    with hold(run_dir):
+        plan_new_run(cfg, run_dir, config_name)  # again, under the lock: another process may have been first
+        write_text_atomic(run_dir / "config.yaml", OmegaConf.to_yaml(cfg))
+        write_json_atomic(run_dir / "run.json", {"fitrl_version": fitrl.__version__, "config_hash": config_hash(cfg),
+                                                 "config_name": config_name or "default",
+                                                 "created": datetime.now().isoformat(timespec="seconds")})
     return run_dir
 
 
@@ -197,8 +211,10 @@ def restart_run(run_dir: str | Path, overrides: Sequence[str] = (), config: str 
         cfg = _saved_config(run_dir / "config.yaml", overrides,
                             f"give the config to start {run_dir} again from with --config NAME")
     validate_config(cfg)
-    stale = _aside_name(run_dir)
-    os.replace(run_dir, stale)
+    with hold(run_dir):  # never move a folder another process is writing
+        stale = _aside_name(run_dir)
+        os.replace(run_dir, stale)
+        (stale / LOCK_NAME).unlink(missing_ok=True)
     echo(f"moved {run_dir} aside to {stale}; starting it again")
     return cfg, stale
 
@@ -223,19 +239,41 @@ def run_train(overrides=(), config: str | None = None, resume: str | None = None
     if restart is not None:
         if resume is not None or run_dir is not None:
             raise ConfigError(f"--restart {restart} names the run folder: drop --resume / --run-dir")
+        check_free(restart)
         old = _config_name(Path(restart))
         cfg, _ = restart_run(restart, list(overrides), config=config, echo=echo)
-        path = new_run(cfg, restart, config_name=Path(config).stem if config else old)
-        return train(cfg, path, echo=echo)
+        return _train_new(cfg, restart, Path(config).stem if config else old, echo)
     if resume is not None:
         if config is not None or run_dir is not None:
             raise ConfigError("--resume takes the config from the run folder: drop --config / --run-dir")
+        check_free(resume)  # before reading: a folder being written is refused, not reported damaged
+        last = _stat(Path(resume) / "checkpoints" / "last.pt")
         cfg, state = resume_run(resume, list(overrides), allow_config_change)
-        if overrides:  # validated above: persist the new run-control values (or allowed changes)
-            tmp = Path(resume) / "config.yaml.tmp"
-            tmp.write_text(OmegaConf.to_yaml(cfg))
-            os.replace(tmp, Path(resume) / "config.yaml")
-        return train(cfg, resume, state, echo=echo)
+        with hold(resume):
+            if _stat(Path(resume) / "checkpoints" / "last.pt") != last:
+                raise ConfigError(f"{Path(resume) / 'checkpoints' / 'last.pt'} changed while this resume started "
+                                  "(another process wrote it): run the command again")
+            if overrides:  # validated above: persist the new run-control values (or allowed changes)
+                tmp = Path(resume) / "config.yaml.tmp"
+                tmp.write_text(OmegaConf.to_yaml(cfg))
+                os.replace(tmp, Path(resume) / "config.yaml")
+            return train(cfg, resume, state, echo=echo)
     cfg = load_config(config, list(overrides))
-    path = new_run(cfg, run_dir, config_name=Path(config).stem if config else None)
-    return train(cfg, path, echo=echo)
+    return _train_new(cfg, run_dir, Path(config).stem if config else None, echo)
+
+
+def _stat(f: Path) -> tuple[int, int, int] | None:
+    try:
+        st = f.stat()
+    except FileNotFoundError:
+        return None
+    return st.st_ino, st.st_size, st.st_mtime_ns
+
+
+def _train_new(cfg: DictConfig, run_dir: str | Path | None, config_name: str | None, echo: Callable) -> dict:
+    """A new run folder (:func:`new_run`) and its training, both under the folder's lock."""
+    path = plan_new_run(cfg, run_dir, config_name)  # reads only: a refused folder is left as it was
+    path.mkdir(parents=True, exist_ok=True)
+    with hold(path):
+        new_run(cfg, path, config_name)
+        return train(cfg, path, echo=echo)
