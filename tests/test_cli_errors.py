@@ -257,3 +257,64 @@ class _Payload:
 
     def __reduce__(self):
         return exec, (f"open({self.marker!r}, 'w').write('ran')",)
+
+
+# ------------------------------------------------------------------------------ argparse: one line, no usage block
+@pytest.mark.parametrize("argv, pattern", [
+    (["distill", "runs/x", "--seed", "abc"], r"argument --seed: invalid int value: 'abc'"),
+    (["physics", "--fits="], r"argument --fits: '': expected at least one fit amount in mm"),
+    (["evaluate", "--backend", "nosuch"], r"argument --backend: invalid choice: 'nosuch' \(choose from 'local', 'ray'\)"),
+    (["train", "--resume"], r"argument --resume: expected one argument"),
+    (["report"], r"the following arguments are required: run_dir"),
+])
+def test_argument_errors_are_one_line(argv, pattern, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    assert e.value.code == 2
+    out, err = capsys.readouterr()
+    lines = err.strip().splitlines()
+    assert out == "" and len(lines) == 1, err  # no usage block before the error
+    assert lines[0].startswith(f"fitrl {argv[0]}: error: ") and re.search(pattern, lines[0]), lines[0]
+
+
+def test_help_still_shows_the_usage(capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["run", "--help"])
+    assert e.value.code == 0 and "usage: fitrl run" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------------------ --config files that are not YAML
+BAD_YAML = {
+    "syntax": ("seed: 1\nphysics: [1, 2\njobs: 1\n", r"did not find expected ',' or '\]' .* \(line 3\)"),
+    # a "billion laughs" file: 10^6 nodes from a few lines, past OmegaConf's alias-expansion cap
+    "aliases": ("a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+        f"{n}: &{n} [{', '.join([f'*{p}'] * 10)}]\n" for p, n in zip("abcde", "bcdef")),
+        r"YAML node expansion exceeds the configured limit of \d+: its anchors / aliases expand to too many "
+        r"nodes \(line 1\)"),
+    "binary": (b"\x80\x04 pickle", r"not UTF-8 text"),
+    "list": ("- seed\n- jobs\n", r"expected a mapping of key: value lines, got a YAML list"),
+}
+
+
+@pytest.mark.parametrize("command", ["train", "run"])
+@pytest.mark.parametrize("kind", list(BAD_YAML))
+def test_config_files_that_are_not_yaml_mappings(command, kind, tmp_path, capsys, monkeypatch):
+    text, pattern = BAD_YAML[kind]
+    f = tmp_path / "bad.yaml"
+    f.write_bytes(text if isinstance(text, bytes) else text.encode())
+    monkeypatch.chdir(tmp_path)  # runs/ would appear here
+    fails([command, "--config", str(f)], rf"config file {re.escape(str(f))}: {pattern}", capsys, tmp_path)
+
+
+# ------------------------------------------------------------------------------ fitrl run: the run-config schema
+@pytest.mark.parametrize("override, pattern", [
+    ("evaluate.trails=5", r"unknown config key 'evaluate\.trails' \(from the overrides\); see configs/run/default\.yaml"),
+    ("jobs=two", r"jobs='two': expected an integer >= 1"),
+    ("baselines.dr.enabled=maybe", r"baselines\.dr\.enabled='maybe': expected true or false"),
+    ("distill.lr=0", r"distill\.lr=0: expected a number in \(0\.0, inf\]"),
+    ("evaluate.trials=0", r"evaluate\.trials=0: expected an integer >= 1"),
+    ("evaluate.vision=photo", r"evaluate\.vision='photo': expected one of analytic, rendered, ground_truth"),
+    ("evaluate.variation=fog", r"evaluate\.variation='fog': expected one of none, realistic, friction, "),
+])
+def test_run_config_errors(override, pattern, tmp_path, capsys):
+    fails(["run", "--config", "quick", f"runs_dir={tmp_path}", override], pattern, capsys, tmp_path)

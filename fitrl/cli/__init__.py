@@ -1,7 +1,8 @@
 """``fitrl`` command line: one module per sub-command; each prints a table or, with ``--json``, JSON.
 
-Expected errors (bad input, a missing file) print one line ``fitrl CMD: error: …`` and exit 2;
-``FITRL_DEBUG=1`` shows the traceback instead.
+Expected errors (bad input, a missing file, a run folder another process holds) and argument errors
+print one line ``fitrl CMD: error: …`` and exit 2; ``FITRL_DEBUG=1`` shows the traceback instead
+(``--help`` still shows the usage).
 
 ``fitrl run`` is the whole pipeline (physics → train → baselines → distil → evaluate → report);
 ``python -m fitrl`` is the same entry point.
@@ -13,9 +14,9 @@ import argparse
 import importlib
 import os
 import sys
-from typing import Sequence
+from typing import NoReturn, Sequence
 
-__all__ = ["COMMANDS", "build_parser", "main"]
+__all__ = ["COMMANDS", "OneLineParser", "build_parser", "main"]
 
 #: sub-command -> its module (each defines ``add_parser(subparsers)``); imported only when needed
 COMMANDS = {
@@ -30,6 +31,16 @@ COMMANDS = {
 }
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose errors are one line, ``PROG: error: MESSAGE`` (no usage block), exit 2.
+
+    ``add_subparsers`` makes every sub-command's parser of this class too (``fitrl train: error: …``).
+    """
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())}\n")
+
+
 def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     """The ``fitrl`` parser: every sub-command, or, when ``argv`` names one, only that one's module.
 
@@ -41,7 +52,7 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     'report'
     """
     chosen = _command_in(argv)
-    p = argparse.ArgumentParser(prog="fitrl", description=__doc__)
+    p = OneLineParser(prog="fitrl", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
     for name, module in COMMANDS.items():
         if chosen is None or name == chosen:

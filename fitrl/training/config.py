@@ -44,6 +44,7 @@ from omegaconf.errors import OmegaConfBaseException
 from fitrl.collectors.ray_collection import CPUS_PER_WORKER, check_address, import_ray
 from fitrl.collectors.task_selector import TASK_SELECTOR_MODES
 from fitrl.collectors.warmup import WARMUP_POLICIES, TwoPhaseWarmup
+from fitrl.common.config_io import load_yaml
 from fitrl.common.paths import config_dir as _config_dir
 from fitrl.common.validate import Number, apply_checked, check_ranges, missing_keys, ranged
 from fitrl.envs.config import AXIAL_REWARD_EXEMPT, EpisodeConfig
@@ -309,10 +310,10 @@ def load_config(name: str | None = None, overrides: Sequence[str] = ()) -> DictC
     """:class:`TrainConfig` ← ``default.yaml`` ← ``<name>.yaml`` (a name in :func:`config_dir` or a path) ←
     overrides: a typed config (``OmegaConf.get_type(cfg) is TrainConfig``)."""
     default = config_dir() / "default.yaml"
-    cfg = _typed(OmegaConf.load(default), f"config {default.name}")
+    cfg = _typed(load_yaml(default, error=ConfigError), f"config {default.name}")
     if name and name != "default":
         f = _config_file(name)
-        _apply(cfg, OmegaConf.load(f), f"config {f.name}")
+        _apply(cfg, load_yaml(f, error=ConfigError), f"config {f.name}")  # bad YAML: one line naming the file
     return merge_overrides(cfg, overrides)
 
 
