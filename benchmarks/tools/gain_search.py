@@ -18,18 +18,23 @@ Score of a set: worst-subtask success + 1e-3 · mean success. References: FVFC-C
 Writes ``benchmarks/results/gain_search_<method>_<variation>[_ground_truth].json`` with its
 ``provenance``: {"method", "variation", "gain_names", "budget": {"evaluated_sets", "trials_per_set",
 "final_sets", "final_trials", "holdout_trials", "episodes"}, "best", "top", "references",
-"holdout", "best_per_task_success", "seconds"} (plus the older keys "sets", "trials",
+"holdout", "best_per_task_success", "seed", "seconds"} (plus the older keys "sets", "trials",
 "refine_trials", and for FVFC-CP "default_k_hat"). ``--write-gains`` also writes the chosen set and
-the budget to ``configs/gains/<method>.yaml`` (FBCC; FVFC-CP's k̂ stays in code as the MTRL prior).
+the budget to ``configs/gains/<method>.yaml`` (FBCC; FVFC-CP's k̂ stays in code as the MTRL prior);
+``--gains-from RESULT_JSON`` writes that file from a saved result without searching (:func:`gains_yaml`:
+the committed ``configs/gains/fbcc.yaml`` is what it writes from
+``benchmarks/results/gain_search_fbcc_realistic.json``, checked by ``tests/test_gain_search.py``).
 
 Usage:
     python -m benchmarks.tools.gain_search --method fbcc --sets 96 --trials 8 --refine-trials 50 --write-gains
     python -m benchmarks.tools.gain_search --method fvfc-cp --sets 96 --trials 8 --refine-trials 50
+    python -m benchmarks.tools.gain_search --gains-from benchmarks/results/gain_search_fbcc_realistic.json
 """
 
 from __future__ import annotations
 
 import argparse
+import shlex
 import time
 from pathlib import Path
 
@@ -38,14 +43,16 @@ import torch
 import yaml
 
 from fitrl.episodes.rollout import episode_seed, run_episodes, zero_policy
-from fitrl.common.io import write_text_atomic
+from fitrl.common.io import read_json_object, write_text_atomic
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_FBCC, DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_HIGH, FBCC_LOW, FBCC_PRIOR, FBCCController
 from fitrl.transforms.methods import gains_file
-from benchmarks import RESULTS
+from benchmarks import RESULTS, ROOT
+
+SEED_DEFAULT = 0  # --seed
 
 
 #: per method: gain names, box, prior, reference sets (name -> (controller kind, gains))
@@ -105,20 +112,40 @@ def row(names, tasks, gains, success) -> dict:
             "worst_task_success": float(success.min()), "mean_success": float(success.mean())}
 
 
-def write_gains_file(method: str, best: dict, budget: dict, args, result: Path) -> Path:
-    path = gains_file(method)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def _seed(result: dict) -> int:
+    """The search's ``--seed``: the result's ``seed`` key, else read from its provenance command (results
+    written before the key), else the flag's default."""
+    if "seed" in result:
+        return int(result["seed"])
+    argv = shlex.split((result.get("provenance") or {}).get("command") or "")
+    return int(argv[argv.index("--seed") + 1]) if "--seed" in argv else SEED_DEFAULT
+
+
+def gains_yaml(result: dict, result_path: str | Path) -> str:
+    """The text of ``configs/gains/<method>.yaml`` for a search result (the JSON this script writes):
+    the chosen set (``best.gains``), the budget, the search's variation / vision / seed, the chosen set's
+    final per-subtask success and the result file it came from (``result_path``, relative to the repo)."""
+    method, best = result["method"], result["best"]
+    path = Path(result_path)
+    if path.is_absolute() and path.is_relative_to(ROOT):
+        path = path.relative_to(ROOT)
     doc = {"method": method, "gains": best["gains"],
-           "search": {**budget, "variation": args.variation, "vision": args.vision, "seed": args.seed,
-                      "final_per_task": best["per_task"], "result": str(result.relative_to(RESULTS.parent.parent))
-                      if result.is_relative_to(RESULTS.parent.parent) else str(result)}}
+           "search": {**result["budget"], "variation": result["variation"], "vision": result["vision"],
+                      "seed": _seed(result), "final_per_task": best["per_task"], "result": path.as_posix()}}
     head = (f"# {method} gains tuned by benchmarks/tools/gain_search.py (loaded by fitrl.transforms.methods.tuned_gains).\n"
             f"# Re-tune: python -m benchmarks.tools.gain_search --method {method} --write-gains (see its docstring).\n")
-    write_text_atomic(path, head + yaml.safe_dump(doc, sort_keys=False))
+    return head + yaml.safe_dump(doc, sort_keys=False)
+
+
+def write_gains_file(result: dict, result_path: str | Path, path: Path | None = None) -> Path:
+    """Write :func:`gains_yaml` to ``path`` (default ``configs/gains/<method>.yaml``); returns it."""
+    path = gains_file(result["method"]) if path is None else Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(path, gains_yaml(result, result_path))
     return path
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--method", default="fvfc-cp", choices=sorted(SPACES))
     p.add_argument("--sets", type=int, default=96, help="evaluated sets in stages 1-2 (the budget)")
@@ -130,13 +157,25 @@ def main() -> None:
     p.add_argument("--holdout-trials", type=int, default=0)
     p.add_argument("--holdout-seed", type=int, default=12345)
     p.add_argument("--variation", default="realistic")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=int, default=SEED_DEFAULT)
     p.add_argument("--vision", default="analytic", choices=["analytic", "ground_truth"])
     p.add_argument("--max-envs", type=int, default=192)
     p.add_argument("--write-gains", action="store_true", help="write configs/gains/<method>.yaml (fbcc only)")
+    p.add_argument("--gains-from", default=None, metavar="RESULT_JSON",
+                   help="no search: write configs/gains/<method>.yaml from a saved search result and exit")
     p.add_argument("--result", default=None, help="where the JSON goes (default benchmarks/results/"
                    "gain_search_<method>_<variation>[_ground_truth].json; '-': print only)")
-    args = p.parse_args()
+    args = p.parse_args(argv)
+    if args.gains_from is not None:
+        src = Path(args.gains_from)
+        try:
+            result = read_json_object(src, "a result JSON written by python -m benchmarks.tools.gain_search")
+        except (OSError, ValueError) as e:
+            p.error(f"--gains-from={src}: {e}")
+        if result.get("method") == "fvfc-cp" or "best" not in result or "budget" not in result:
+            p.error(f"--gains-from={src}: expected a search result of method fbcc (keys method, best, budget)")
+        print(write_gains_file(result, src))
+        return
     n_local = args.sets // 3 if args.local_sets is None else args.local_sets
     for name, v, lo in (("sets", args.sets, 2), ("trials", args.trials, 1), ("refine", args.refine, 1),
                         ("refine-trials", args.refine_trials, 1), ("max-envs", args.max_envs, 1)):
@@ -184,7 +223,8 @@ def main() -> None:
               "episodes": int(n_tasks * (len(sets) * args.trials + (len(order) + len(refs)) * args.refine_trials
                                          + (1 + len(refs)) * args.holdout_trials * (args.holdout_trials > 0)))}
     out = {
-        "method": args.method, "variation": args.variation, "vision": args.vision, "gain_names": list(names),
+        "method": args.method, "variation": args.variation, "vision": args.vision, "seed": args.seed,
+        "gain_names": list(names),
         "budget": budget, "sets": int(len(sets)), "trials": args.trials, "refine_trials": args.refine_trials,
         "best": best_row, "top": [row(names, tasks, sets[i], fine[r]) for r, i in enumerate(order)],
         "references": ref_rows, "holdout": holdout,
@@ -195,7 +235,7 @@ def main() -> None:
     result = Path(args.result) if args.result and args.result != "-" else RESULTS / (
         f"gain_search_{args.method}_{args.variation}{'' if args.vision == 'analytic' else '_' + args.vision}.json")
     if args.write_gains:
-        out["gains_file"] = str(write_gains_file(args.method, best_row, budget, args, result))
+        out["gains_file"] = str(write_gains_file(out, result))
     out["seconds"] = round(time.time() - t0, 1)
     write_and_print("-" if args.result == "-" else result, out, indent=2)
 
