@@ -1,0 +1,124 @@
+"""loss.update=fused (fitrl.losses.fused) gives the reference PCGrad update to float rounding."""
+
+import copy
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.objectives import ValueEstimators
+
+from fitrl.losses import MTSACLoss
+from fitrl.models.networks import NETWORK_PRESETS, make_actor, make_qvalue, network_kwargs
+from fitrl.training.update import SACUpdater
+
+pytestmark = pytest.mark.filterwarnings("ignore:No target network updater")
+
+OBS, A, TASKS = (5, 12), 4, 3
+
+
+def _batch(n_tasks: int, b: int, obs=OBS, a=A, seed=1, order=None) -> TensorDict:
+    g = torch.Generator().manual_seed(seed)
+    n = n_tasks * b
+    task = torch.arange(n_tasks).repeat_interleave(b) if order is None else torch.as_tensor(order)
+    return TensorDict({
+        "observation": torch.randn(n, *obs, generator=g), "action": torch.rand(n, a, generator=g) * 2 - 1,
+        "task_id": task,
+        "next": {"observation": torch.randn(n, *obs, generator=g), "reward": torch.randn(n, 1, generator=g),
+                 "done": torch.zeros(n, 1, dtype=torch.bool),
+                 "terminated": torch.rand(n, 1, generator=g) < 0.3}}, [n])
+
+
+def _updaters(net: dict, *, obs=OBS, a=A, n_tasks=TASKS, layer_norm=False, compile=False, loss_kw=None, **upd):
+    torch.manual_seed(0)
+    actor = make_actor(obs, a, **net)
+    qs = [make_qvalue(obs, a, layer_norm=layer_norm, **net) for _ in range(2)]
+    out = []
+    for path in ("reference", "fused"):
+        loss = MTSACLoss(copy.deepcopy(actor), copy.deepcopy(qs), num_tasks=n_tasks, alpha_init=0.2,
+                         compile_recurrence=compile, **(loss_kw or {}))
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=0.95)
+        out.append(SACUpdater(loss, update=path, seed=7, **upd))
+    return out
+
+
+def _close(a, b):
+    torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-6)
+
+
+def _run_both(ref: SACUpdater, fused: SACUpdater, batches: list[TensorDict], check_after=(1, 3)):
+    """Run both on the same batches and global seed; compare stats, .grad, parameters and priorities."""
+    record = []
+    for up in (ref, fused):
+        torch.manual_seed(11)
+        rows = []
+        for k, td in enumerate(batches, start=1):
+            td = td.clone()
+            stats = up.update(td)
+            if k in check_after:
+                grads = [p.grad.clone() if p.grad is not None else None
+                         for p in [*up.actor_params, *up.critic_params, up.loss.log_alpha]]
+                params = [t.detach().clone() for t in up.loss.state_dict().values()]
+                rows.append((stats, grads, params, td.get("td_error")))
+        record.append(rows)
+    for (s0, g0, p0, e0), (s1, g1, p1, e1) in zip(*record):
+        _close(s1, s0)
+        _close(e1, e0)
+        assert len(g0) == len(g1)
+        for a, b in zip(g0, g1):
+            assert (a is None) == (b is None)
+            if a is not None:
+                _close(b, a)
+        for a, b in zip(p0, p1):
+            _close(b, a)
+
+
+@pytest.mark.parametrize("preset", ["tiny", "default"])
+def test_fused_equals_reference_after_one_and_three_updates(preset):
+    net = network_kwargs(preset)
+    b = NETWORK_PRESETS[preset]["batch_per_task"]
+    ref, fused = _updaters(net, obs=(5, 40), a=10, n_tasks=4)
+    _run_both(ref, fused, [_batch(4, b, obs=(5, 40), a=10, seed=s) for s in range(3)])
+
+
+def test_fused_equals_reference_per_critic_layer_norm_mlp_warmup_sum():
+    net = dict(extractor="mlp", mlp_hidden=(16, 16))
+    ref, fused = _updaters(net, layer_norm=True, pcgrad_scope="per_critic", pcgrad_reduction="sum",
+                           critic_warmup_updates=2, loss_kw={"loss_function": "smooth_l1"})
+    _run_both(ref, fused, [_batch(TASKS, 5, seed=s) for s in range(3)], check_after=(1, 2, 3))
+
+
+def test_fused_equals_reference_fixed_alpha():
+    net = network_kwargs("tiny")
+    ref, fused = _updaters(net, loss_kw={"fixed_alpha": True, "loss_function": "l1"})
+    _run_both(ref, fused, [_batch(TASKS, 4, seed=s) for s in range(3)])
+
+
+def test_an_unsorted_batch_runs_the_reference_update_and_says_so():
+    net = network_kwargs("tiny")
+    ref, fused = _updaters(net)
+    order = [2, 0, 1, 1, 0, 2, 0, 1, 2]
+    with pytest.warns(RuntimeWarning, match="loss.update='fused'.*reference update"):
+        _run_both(ref, fused, [_batch(TASKS, 3, order=order, seed=s) for s in range(3)])
+
+
+def test_fused_refused_where_it_does_not_apply():
+    net = network_kwargs("tiny")
+    torch.manual_seed(0)
+    actor = make_actor(OBS, A, **net)
+    qs = [make_qvalue(OBS, A, **net) for _ in range(2)]
+    loss = MTSACLoss(actor, qs, num_tasks=TASKS)
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=0.9)
+    with pytest.raises(ValueError, match=r"^loss.update='fused': it needs PCGrad"):
+        SACUpdater(loss, update="fused", pcgrad=False)
+    with pytest.raises(ValueError, match=r"^loss.update=.compiled.: expected one of reference, fused$"):
+        SACUpdater(loss, update="compiled")
+    loss.make_value_estimator(ValueEstimators.TDLambda, gamma=0.9)
+    with pytest.raises(ValueError, match=r"^loss.update='fused': it needs the TD\(0\) value estimator"):
+        SACUpdater(loss, update="fused")
+
+
+@pytest.mark.slow
+def test_compiled_fused_equals_compiled_reference():
+    ref, fused = _updaters(network_kwargs("tiny"), compile=True)
+    _run_both(ref, fused, [_batch(TASKS, 4, seed=s) for s in range(3)])
+    assert fused.fused is not None and fused.fused.compile and not fused.fused.failed
