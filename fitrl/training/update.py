@@ -11,15 +11,15 @@
     Adam steps (all backward passes first), SoftUpdate(τ)
 
 Without PCGrad (one task, or ``pcgrad=False``) the three scalar losses are summed and back-propagated
-once.
+once. No ``.item()``: :meth:`SACUpdater.update` returns one detached stats vector (names in
+:meth:`SACUpdater.stat_names`) that the loop averages every few updates.
 
 Two implementations of the PCGrad step (``update``, config ``loss.update``): ``"reference"`` runs the
 lines above (TensorDict parameter swaps, one ``torch.autograd.grad``, eager PCGrad); ``"fused"`` runs
 the same arithmetic as two compiled graphs (:class:`fitrl.losses.fused.FusedStep`: the no-grad target,
 then losses, per-task gradients and Eq. 20 in one) and one ``torch._foreach_lerp_`` for the targets;
 equal to the reference to float rounding on the same inputs and seeds (``tests/test_update_equivalence.py``).
-The phases carry ``torch.profiler.record_function`` labels (``update/...``; no cost without a profiler). No ``.item()``: :meth:`SACUpdater.update` returns one detached stats vector (names in
-:meth:`SACUpdater.stat_names`) that the loop averages every few updates.
+The phases carry ``torch.profiler.record_function`` labels (``update/...``; no cost without a profiler).
 """
 
 from __future__ import annotations
