@@ -38,15 +38,6 @@ ABSOLUTE_PATH = re.compile(
     r"(?<![A-Za-z0-9_.~-])/(?:work|tmp|root|home|Users|mnt|var|opt|srv|scratch|data|private)/"
 )
 
-#: Result files that still held an absolute path when this test was written, each to be cleaned (then
-#: removed from this set: a listed file that is clean fails the test, so the set only shrinks).
-KNOWN_ABSOLUTE_PATHS: frozenset[str] = frozenset({
-})
-
-#: Docs that still showed a local run folder when this test was written (both are generated: the default
-#: run's report and the results page, from result JSONs being cleaned); the set may only shrink.
-KNOWN_ABSOLUTE_PATHS_DOCS: frozenset[str] = frozenset()
-
 
 def scanned_files() -> list[Path]:
     """Every file the citation check reads, sorted (repository-relative order)."""
@@ -154,32 +145,17 @@ def test_method_sections_cited_by_code_exist():
 
 
 def test_results_hold_no_absolute_paths():
-    problems, clean_but_listed = [], []
-    for f in sorted(RESULTS.glob("*.json")):
-        hits = absolute_paths(json.loads(f.read_text(encoding="utf-8")))
-        if f.name in KNOWN_ABSOLUTE_PATHS:
-            if not hits:
-                clean_but_listed.append(f.name)
-            continue
-        problems += [f"{f.name}: {p} = {s[:120]!r}" for p, s in hits[:3]]
+    results = sorted(RESULTS.glob("*.json"))
+    assert results
+    problems = [f"{f.name}: {p} = {s[:120]!r}" for f in results
+                for p, s in absolute_paths(json.loads(f.read_text(encoding="utf-8")))[:3]]
     assert not problems, "absolute paths in results (record them relative to the repository):\n" + "\n".join(problems)
-    assert not clean_but_listed, f"clean now, remove from KNOWN_ABSOLUTE_PATHS: {clean_but_listed}"
 
 
 def test_docs_show_no_local_paths():
     """README.md and docs/*.md show commands and run folders relative to the repository, not /work/… paths."""
     docs = [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]
-    problems, clean_but_listed = [], []
-    for p in docs:
-        if not p.is_file():
-            continue
-        rel = p.relative_to(ROOT).as_posix()
-        hits = [i for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
+    problems = [f"{p.relative_to(ROOT).as_posix()}:{i}" for p in docs if p.is_file()
+                for i, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
                 if ABSOLUTE_PATH.search(line)]
-        if rel in KNOWN_ABSOLUTE_PATHS_DOCS:
-            if not hits:
-                clean_but_listed.append(rel)
-            continue
-        problems += [f"{rel}:{i}" for i in hits]
     assert not problems, "absolute local paths in docs:\n" + "\n".join(problems)
-    assert not clean_but_listed, f"clean now, remove from KNOWN_ABSOLUTE_PATHS_DOCS: {clean_but_listed}"
