@@ -4,6 +4,10 @@ The order below is part of the result: the global RNGs are seeded once (new run)
 checkpoint right after the env and networks are built (resume), and each piece that draws random
 numbers has its own seed off ``cfg.seed`` (buffers +1, selectors +2 / +3, PCGrad +4, warm-up noise +5,
 env ``+ 1_000_003 x resumes``). Reordering it changes the numbers a seed gives.
+
+The networks are built on the CPU (the same initial weights whatever the device) and moved to the
+learner's ``device`` with the loss and the optimisers; the collection policy and the evaluations run CPU
+actors (:class:`~fitrl.training.device.CpuMirror`: the learner's own modules on ``cpu``).
 """
 
 from __future__ import annotations
@@ -28,7 +32,8 @@ from fitrl.training.checkpoint import (
     restore_selectors,
     run_state_from_checkpoint,
 )
-from fitrl.training.config import batch_per_task, to_container
+from fitrl.training.config import batch_per_task, learner_device, to_container
+from fitrl.training.device import CpuMirror
 from fitrl.training.evaluator import EvalRunner
 from fitrl.training.factory import (
     TaskSetup,
@@ -95,24 +100,32 @@ def _build(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None, s
         env = _ray_workers(cfg, setup, run_dir, run, session, slot_tasks)
     obs_shape = tuple(specs.observation_spec["observation"].shape[-2:])
     action_dim = int(specs.action_spec.shape[-1])
-    actor, qvalues = make_networks(cfg, obs_shape, action_dim)
-    loss = make_loss(cfg, actor, qvalues, setup.num_tasks)
+    device = learner_device(str(cfg.device))
+    # built on the CPU (the same initial weights on every device), then moved: networks, loss, optimisers
+    learner_actor, qvalues = make_networks(cfg, obs_shape, action_dim)
+    learner_actor, qvalues = learner_actor.to(device), [q.to(device) for q in qvalues]
+    loss = make_loss(cfg, learner_actor, qvalues, setup.num_tasks)
     updater = make_updater(cfg, loss, seed + 4)
     noise = torch.Generator().manual_seed(seed + 5)
     tau_avg = float(cfg.actor_average.tau)
-    average = ActorAverage(actor, tau_avg) if tau_avg > 0 else None
+    average = ActorAverage(learner_actor, tau_avg) if tau_avg > 0 else None
     if state is not None:
         restore_learner(state, loss=loss, updater=updater, average=average, noise=noise)
+    # collection and evaluation run on the CPU: the learner's modules there, else CPU copies (mirror.sync)
+    mirror = CpuMirror(device)
+    cpu_actor = mirror.cpu(learner_actor)
+    cpu_average = None if average is None else mirror.cpu(average.module)
+    mirror.sync()
 
-    policy = CollectionPolicy(actor, action_dim, float(cfg.collection.warmup_noise), noise,
+    policy = CollectionPolicy(cpu_actor, action_dim, float(cfg.collection.warmup_noise), noise,
                               warming_up=warming_up(run.step, int(cfg.warmup_steps), chooser.buffers),
                               warmup=make_warmup(cfg, action_dim, noise))
     chooser.policy = policy
     meta = actor_meta(cfg, setup, obs_shape, action_dim)
     _write_actor_meta(Path(run_dir) / "actor_meta.json", meta, keep_old=state is not None)
-    eval_actor = actor if average is None else average.module  # evaluated, kept as best / final
+    eval_actor = cpu_actor if cpu_average is None else cpu_average  # evaluated, kept as best / final
     evaluator = EvalRunner(cfg, meta, setup, eval_actor)
-    online_evaluator = (EvalRunner(cfg, meta, setup, actor)
+    online_evaluator = (EvalRunner(cfg, meta, setup, cpu_actor)
                         if average is not None and bool(cfg.eval.online_too) else None)
 
     logger = RunLogger(paths["logs"], Path(run_dir).name, wandb_dir=paths["wandb"] if cfg.logger.wandb else None,
@@ -124,8 +137,9 @@ def _build(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None, s
         episodes.total = [int(x) for x in state["episodes"]]
     metrics = TrainMetrics(updater.stat_names(), names, run.step, updater.updates, int(cfg.logger.log_interval))
     return Trainer(cfg=cfg, run_dir=run_dir, paths=paths, setup=setup, run=run, buffers=chooser.buffers,
-                   chooser=chooser, env=env, num_envs=num_envs, actor=actor, loss=loss, updater=updater,
+                   chooser=chooser, env=env, num_envs=num_envs, actor=learner_actor, loss=loss, updater=updater,
                    average=average, noise=noise, policy=policy, meta=meta, eval_actor=eval_actor,
+                   device=device, mirror=mirror,
                    evaluator=evaluator, online_evaluator=online_evaluator,
                    logger=logger, episodes=episodes, metrics=metrics,
                    weight_push=None if session is None else env.after_updates)

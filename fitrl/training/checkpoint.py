@@ -43,7 +43,8 @@ against the installed TorchRL 0.14.1, ``torchrl/checkpoint/_checkpoint.py``): it
   ``save_torch_atomic`` + the ``.tmp_step_N`` rename already do, and a version skew there is only a
   warning (``Checkpoint._compare_versions``) where :func:`check_compatible` refuses.
 * ``GlobalRNGState`` captures the same python / numpy / torch-CPU generators as
-  :func:`get_rng_state` (plus CUDA / XPU / MPS ones once initialised, which fitrl never uses), under
+  :func:`get_rng_state` (plus CUDA / XPU / MPS ones once initialised; fitrl keeps the CUDA ones of a
+  learner on ``cuda`` as ``torch_cuda`` and restores them only on as many GPUs), under
   other keys and as tuples (``torch_cpu``, ``numpy`` tuple): adopting it changes ``rng`` in every
   checkpoint or needs a translation as long as these 20 lines, and its ``load_state_dict`` raises
   on a machine without CUDA when the saved state has CUDA generators.
@@ -64,6 +65,7 @@ import torch
 import fitrl
 from fitrl.collectors import buffer_counts, load_task_buffers, save_task_buffers
 from fitrl.common.io import save_torch_atomic
+from fitrl.models.saved_actor import load_tensor_file
 from fitrl.training.config import ConfigError, config_diff, config_hash, to_container
 from fitrl.training.state import RunState
 
@@ -83,6 +85,7 @@ __all__ = [
     "save_checkpoint",
     "save_torch_atomic",
     "set_rng_state",
+    "to_cpu",
     "training_checkpoint",
 ]
 
@@ -91,10 +94,13 @@ CHECKPOINT_FORMAT = 1
 
 # --------------------------------------------------------------------------------- RNG
 def get_rng_state() -> dict[str, Any]:
-    """torch, numpy (legacy global) and python RNG states as tensors / plain python values."""
+    """torch, numpy (legacy global) and python RNG states as tensors / plain python values (and torch's
+    CUDA generators once a learner on ``cuda`` has used them)."""
     name, keys, pos, has_gauss, cached = np.random.get_state()
     version, internal, gauss_next = random.getstate()
+    cuda = {"torch_cuda": torch.cuda.get_rng_state_all()} if torch.cuda.is_initialized() else {}
     return {
+        **cuda,
         "torch": torch.get_rng_state(),
         "numpy": {"name": str(name), "keys": torch.from_numpy(np.asarray(keys, dtype=np.int64)),
                   "pos": int(pos), "has_gauss": int(has_gauss), "cached_gaussian": float(cached)},
@@ -104,6 +110,9 @@ def get_rng_state() -> dict[str, Any]:
 
 def set_rng_state(state: dict[str, Any]) -> None:
     torch.set_rng_state(state["torch"])
+    cuda = state.get("torch_cuda")
+    if cuda and torch.cuda.is_available() and len(cuda) == torch.cuda.device_count():  # the same GPUs again
+        torch.cuda.set_rng_state_all(cuda)
     n = state["numpy"]
     np.random.set_state((n["name"], n["keys"].numpy().astype(np.uint32), n["pos"], n["has_gauss"],
                          n["cached_gaussian"]))
@@ -112,6 +121,21 @@ def set_rng_state(state: dict[str, Any]) -> None:
 
 
 # --------------------------------------------------------------------------------- save / load
+def to_cpu(tree: Any) -> Any:
+    """``tree`` (nested dicts / lists of state dicts) with every tensor on the CPU, so that a checkpoint of a
+    learner on another device (config key ``device``) loads on any machine; CPU tensors are kept as they are."""
+    if isinstance(tree, torch.Tensor):
+        return tree.cpu()
+    if isinstance(tree, dict):
+        out = type(tree)((k, to_cpu(v)) for k, v in tree.items())
+        if hasattr(tree, "_metadata"):  # a module state_dict's version info
+            out._metadata = tree._metadata  # type: ignore[attr-defined]
+        return out
+    if isinstance(tree, (list, tuple)):
+        return type(tree)(to_cpu(v) for v in tree)
+    return tree
+
+
 def buffers_subdir(step: int) -> str:
     """``buffers/step_N``: where the checkpoint at ``step`` keeps its replay buffers (run-relative)."""
     return f"buffers/step_{int(step):010d}"
@@ -160,8 +184,6 @@ def load_checkpoint(run_dir: str | os.PathLike, which: str = "last") -> dict[str
     and the way on (:func:`restart_advice`; ``best.pt`` holds the networks only, so it cannot stand
     in for a damaged ``last.pt``). Nothing is ever unpickled beyond tensors and plain values.
     """
-    from fitrl.models.saved_actor import load_tensor_file
-
     f = Path(run_dir) / "checkpoints" / f"{which}.pt"
     if which == "last":
         advice = (f"it is the run's only full checkpoint (best.pt holds the networks only, without buffers "
@@ -219,8 +241,8 @@ def training_checkpoint(cfg, run: RunState, *, loss, updater, average, selector,
     return {
         "config": to_container(cfg), "config_hash": config_hash(cfg), "step": run.step,
         "updates": updater.updates, "episodes": list(episodes), "resumes": run.resumes,
-        "loss": loss.state_dict(), "updater": updater.state_dict(), "selector": selector.state_dict(),
-        "actor_average": None if average is None else average.state_dict(),
+        "loss": to_cpu(loss.state_dict()), "updater": to_cpu(updater.state_dict()), "selector": selector.state_dict(),
+        "actor_average": None if average is None else to_cpu(average.state_dict()),
         "warmup_selector": warmup_selector.state_dict(), "rng": {**get_rng_state(), "noise": noise.get_state()},
         "upd_credit": run.upd_credit, "best": run.best, "last_eval_step": run.last_eval_step,
         "logger": logger, "elapsed_s": elapsed_s,
@@ -263,7 +285,7 @@ def save_best(run_dir: str | os.PathLike, cfg, step: int, res: dict[str, Any], l
     ckpts = Path(run_dir) / "checkpoints"
     ckpts.mkdir(parents=True, exist_ok=True)
     save_torch_atomic({"format": 1, "fitrl_version": fitrl.__version__, "config_hash": config_hash(cfg),
-                       "step": step, "eval": json.loads(json.dumps(res)), "loss": loss.state_dict(),
-                       "actor_average": None if average is None else average.state_dict()},
+                       "step": step, "eval": json.loads(json.dumps(res)), "loss": to_cpu(loss.state_dict()),
+                       "actor_average": None if average is None else to_cpu(average.state_dict())},
                       ckpts / "best.pt")
     return ckpts / "best.pt"

@@ -90,7 +90,9 @@ ADAM_KERNELS = {"auto": None, "fused": True, "per_parameter": False}
 #: loss.lstm_recurrence -> MTSACLoss(compile_recurrence=...)
 LSTM_RECURRENCES = {"compiled": True, "eager": False}
 #: where the learner (networks, loss, optimisers, sampled batches) runs; the env and collection stay on
-#: the CPU. auto: cuda where torch.cuda.is_available(), else cpu.
+#: the CPU (fitrl.training.device). auto: cuda where torch.cuda.is_available(), else cpu. Both devices run
+#: loss.adam_kernel=fused (PyTorch's fused Adam: CPU and CUDA); loss.lstm_recurrence=compiled falls back to
+#: eager with one warning where torch.compile fails on the device (fitrl.losses.grouped).
 DEVICES = ("cpu", "cuda", "auto")
 #: Keys that may differ between a checkpoint and a resumed run (not part of the config hash).
 RUN_CONTROL_KEYS = ("name", "runs_dir", "total_steps", "threads", "device", "eval", "checkpoint", "logger")

@@ -26,6 +26,7 @@ from fitrl.training.checkpoint import (
     save_checkpoint,
     training_checkpoint,
 )
+from fitrl.training.device import CpuMirror, batch_to
 from fitrl.training.evaluator import EvalRunner
 from fitrl.training.factory import STORE_KEYS, TaskSetup
 from fitrl.training.logs import EpisodeStats, RunLogger
@@ -42,9 +43,10 @@ def selection_key(res: dict[str, Any], mode: str = "mean") -> tuple[float, ...]:
     ``mean``: (mean success, mean reward). ``worst_task``: (the weakest task's success, mean success,
     mean reward): the target is every subtask, and one weak task is not averaged away.
 
-    >>> r = {"tasks": {"T1": {"success": 0.8}, "T2": {"success": 1.0}}, "mean_success": 0.9, "mean_reward": 5.0}
-    >>> selection_key(r, "worst_task")
-    (0.8, 0.9, 5.0)
+    Examples:
+        >>> r = {"tasks": {"T1": {"success": 0.8}, "T2": {"success": 1.0}}, "mean_success": 0.9, "mean_reward": 5.0}
+        >>> selection_key(r, "worst_task")
+        (0.8, 0.9, 5.0)
     """
     if mode == "mean":
         return (float(res["mean_success"]), float(res["mean_reward"]))
@@ -62,9 +64,10 @@ def beats_best(key: tuple[float, ...], trained: bool, best: dict[str, Any], sele
     evaluated before the first update) whatever the scores; among equals the higher key wins, the
     earlier on a tie. A best kept before these keys counts as trained, its key as (score, reward).
 
-    >>> untrained = {"score": 0.96, "reward": 9.0, "key": [0.96, 9.0], "trained": False}
-    >>> beats_best((0.90, 8.0), True, untrained), beats_best((0.90, 8.0), True, untrained, select_untrained=True)
-    (True, False)
+    Examples:
+        >>> untrained = {"score": 0.96, "reward": 9.0, "key": [0.96, 9.0], "trained": False}
+        >>> beats_best((0.90, 8.0), True, untrained), beats_best((0.90, 8.0), True, untrained, select_untrained=True)
+        (True, False)
     """
     if best.get("score") is None:
         return True
@@ -108,19 +111,21 @@ class Trainer:
     chooser: TaskChooser
     env: Any
     num_envs: int
-    actor: torch.nn.Module
+    actor: torch.nn.Module  # the learner's (on ``device``)
     loss: MTSACLoss  # actor, twin critics, targets, log α_j
     updater: SACUpdater  # Adam, PCGrad, soft target update
     average: ActorAverage | None
     noise: torch.Generator  # warm-up noise
     policy: CollectionPolicy
     meta: dict
-    eval_actor: torch.nn.Module  # evaluated, kept as best / final: the average when on
+    eval_actor: torch.nn.Module  # evaluated, kept as best / final: the average when on (on the CPU)
     evaluator: EvalRunner
     online_evaluator: EvalRunner | None
     logger: RunLogger
     episodes: EpisodeStats
     metrics: TrainMetrics
+    device: torch.device  # the learner's: networks, loss, optimisers, sampled batches
+    mirror: CpuMirror  # the CPU actor(s) of collection and evaluation, refreshed after each round of updates
     last_eval: dict[str, Any] | None = field(default=None)
     #: collection.backend=ray: ``(updated) -> None`` sends the policy to the workers after a round of updates
     weight_push: Callable[[bool], None] | None = field(default=None)
@@ -162,10 +167,12 @@ class Trainer:
         run.upd_credit -= n_upd
         t0 = time.perf_counter()
         for _ in range(n_upd):
-            batch = sample_all(self.buffers).reshape(-1)  # one mini-batch per task, B_1 … B_n
+            batch = batch_to(sample_all(self.buffers).reshape(-1), self.device)  # one mini-batch per task, B_1 … B_n
             self.metrics.stats.append(self.updater.update(batch))  # Eqs. 19-21, soft target update
             if self.average is not None:
                 self.average.update()  # θ̄ ← (1 - τ) θ̄ + τ θ
+        if n_upd:
+            self.mirror.sync()  # the next batch is collected (and evaluated) with these weights
         self.metrics.t_update += time.perf_counter() - t0
         if self.weight_push is not None:  # Ray workers: the next batch is collected with these weights
             self.weight_push(n_upd > 0)
