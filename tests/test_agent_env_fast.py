@@ -135,8 +135,8 @@ def test_controller_numpy_laws_equal_torch_laws(mode, action_map):
         w = torch.randn(n, 6, generator=g) * torch.tensor([2, 2, 5, 0.2, 0.2, 0.2]) * 3  # some clamped
         v = torch.randn(n, 4, generator=g) * torch.tensor([40.0, 40.0, 3.0, 3.0])
         d = torch.rand(n, 1, generator=g) * 8e-3 - 1e-3  # outside [0, H] too: clamped
-        k_t = gains_from_action(a, ctrl.k_hat, action_map, 0.2, mode)
-        k_np = gains_from_action(a.numpy(), ctrl.k_hat, action_map, 0.2, mode)
+        k_t = gains_from_action(a, ctrl.k_hat, action_map, ctrl.residual_fraction, mode)
+        k_np = gains_from_action(a.numpy(), ctrl.k_hat, action_map, ctrl.residual_fraction, mode)
         assert isinstance(k_np, np.ndarray) and k_np.dtype == np.float32
         assert torch.equal(k_t, torch.from_numpy(k_np))
         assert torch.equal(fvfc_increment(k_t, w, v, 1e-5), torch.from_numpy(fvfc_increment(k_np, w.numpy(), v.numpy(), 1e-5)))
@@ -149,8 +149,8 @@ def test_controller_numpy_laws_equal_torch_laws(mode, action_map):
         assert torch.equal(td["action"], a)  # inv wrote into its copy
         td64 = td.to(torch.float64)  # not float32: the torch path (constant mode: a float32 zero action)
         a64 = ctrl._policy_action(td64)
-        assert torch.equal(ctrl.inv(td64)["action"], ctrl.increment(
-            gains_from_action(a64, ctrl.k_hat, action_map, 0.2, mode), w.double(), v.double(), d.double()))
+        k64 = gains_from_action(a64, ctrl.k_hat, action_map, ctrl.residual_fraction, mode)
+        assert torch.equal(ctrl.inv(td64)["action"], ctrl.increment(k64, w.double(), v.double(), d.double()))
     bad = TensorDict({"action": torch.full((1, max(ctrl.action_dim, 1)), float("nan")), "force": {"wrench_p": w[:1]},
                       "vision": {"features": v[:1]}, "robot": {"depth_est": d[:1]}}, [1])
     if mode != "constant":

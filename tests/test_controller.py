@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 import torch
 
-from fitrl.transforms.agent_env import make_agent_env
 from fitrl.envs import Task
+from fitrl.training.config import load_config
+from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import (
     DEFAULT_K_HAT,
+    DEFAULT_RESIDUAL_FRACTION,
     GAIN_HIGH,
     GAIN_LOW,
     FVFCController,
@@ -170,3 +172,17 @@ def test_fvfc_modes_stay_fvfc_controllers_and_mode_fbcc_builds_the_fbcc_transfor
     torch.testing.assert_close(f.k_hat, FBCC_PRIOR)
     with pytest.raises(ValueError, match="allowed: fvfc, mdrl, constant, fbcc"):
         FVFCController(mode="pid")
+
+
+@pytest.mark.parametrize("name", ["default", "paper", "quick", "tiny"])
+def test_default_residual_fraction_is_the_trained_configs_one(name):
+    """``make_agent_env`` without a controller (and ``FVFCController()``) maps actions as the training
+    configs do: Eq. 14's residual share is ``controller.residual_fraction`` of every shipped config."""
+    assert float(load_config(name).controller.residual_fraction) == DEFAULT_RESIDUAL_FRACTION
+    env = make_agent_env([Task("T", 2e-5)], 1, seed=0)
+    ctrl = next(t for t in env.transform.transforms if isinstance(t, FVFCController))
+    assert ctrl.residual_fraction == DEFAULT_RESIDUAL_FRACTION == FVFCController().residual_fraction
+    a = torch.ones(1, 10)  # the full residual: k̂ + r · (hi − lo) / 2, clipped to Table 2
+    expected = torch.minimum(DEFAULT_K_HAT + DEFAULT_RESIDUAL_FRACTION * 0.5 * (GAIN_HIGH - GAIN_LOW), GAIN_HIGH)
+    torch.testing.assert_close(gains_from_action(a, DEFAULT_K_HAT)[0], expected)
+    torch.testing.assert_close(ctrl.gains(a)[0], expected)

@@ -489,10 +489,6 @@ class RayBatches:
             self.workers.session.close()
 
     # ------------------------------------------------------------------ worker access
-    def call_workers(self, fn: Callable[..., Any], *args: Any) -> list[Any]:
-        """``fn(worker_collector, *args)`` on every worker (e.g. read a parameter); results in worker order."""
-        return self._call_all(fn, *args)
-
     def worker_weights(self) -> list[tuple[Any, bool]]:
         """Each worker's :func:`policy_vector` (after a push: equal to the learner's)."""
         return self._call_all(_worker_policy_vector)

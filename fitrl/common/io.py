@@ -45,19 +45,23 @@ def write_text_atomic(path: str | os.PathLike, text: str) -> Path:
 
 
 def json_safe(obj: Any) -> Any:
-    """Replace NaN/Inf by ``None`` (recursively) so the output is strict JSON."""
+    """``obj`` as plain strict-JSON values, recursively: NaN/±Inf (python or numpy) become ``None``;
+    numpy scalars and arrays (and tensors) become python numbers and lists, tuples lists."""
     if isinstance(obj, dict):
         return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [json_safe(v) for v in obj]
+    if hasattr(obj, "dtype") and hasattr(obj, "tolist"):  # numpy scalar / array, torch tensor
+        return json_safe(obj.tolist())
     if isinstance(obj, float) and not math.isfinite(obj):
         return None
     return obj
 
 
 def write_json_atomic(path: str | os.PathLike, obj: Any, indent: int = 1) -> Path:
-    """Write ``obj`` as strict JSON (NaN/Inf become ``null``) atomically."""
-    return write_text_atomic(path, json.dumps(json_safe(obj), indent=indent, default=float))
+    """Write ``obj`` as strict JSON (:func:`json_safe`: NaN/Inf become ``null``) atomically; a value that
+    is still not strict JSON is a ``ValueError`` and nothing is written."""
+    return write_text_atomic(path, json.dumps(json_safe(obj), indent=indent, default=float, allow_nan=False))
 
 
 def save_torch_atomic(obj: Any, path: str | os.PathLike) -> Path:

@@ -54,7 +54,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any, Sequence
 
-from .io import (  # relative: fitrl.common imports nothing of fitrl by name
+from fitrl.common.io import (
     json_safe,
     write_json_atomic,
 )
@@ -224,5 +224,5 @@ def write_and_print(path: str | os.PathLike | None, result: dict, indent: int | 
         out = None
     else:
         out = write_result(path, result, argv)
-    print(json.dumps(json_safe(result), indent=indent, default=float), flush=True)
+    print(json.dumps(json_safe(result), indent=indent, default=float, allow_nan=False), flush=True)
     return out

@@ -7,7 +7,7 @@ KL(teacher ‖ student) (Eq. 24), a held-out split and early stopping. Per-epoch
 and σ (Fig. 8) goes to CSV (always) and wandb. Optional DAgger: the student acts on every subtask,
 the teachers label the visited states, the student retrains on the union.
 
-The student is written to ``RUN_DIR/<out>/`` (default ``student``) in the ``fitrl.models.saved_actor`` format, so
+The student is written to ``RUN_DIR/<out>/`` (default ``student``) in the :mod:`fitrl.models.saved_actor` format, so
 ``fitrl evaluate --method fvfc-mtrl-pd --run RUN_DIR/student`` loads it. A relative ``out`` is resolved
 against the run folder (not the working directory), an absolute one is used as given
 (:func:`student_dir`). Nothing existing is overwritten: an ``out`` folder that exists and is not
@@ -29,7 +29,8 @@ from fitrl.distillation.trainer import dataset_from_buffers, label_with_teacher,
 from fitrl.models.networks import make_actor, network_kwargs
 from fitrl.common.io import write_json_atomic
 from fitrl.common.lock import check_free, hold
-from fitrl.models.saved_actor import load_actor, make_policy_env, policy_tasks, save_actor
+from fitrl.episodes import actor_policy, episode_seed, make_policy_env, policy_tasks, rollout_steps
+from fitrl.models.saved_actor import load_actor, save_actor
 from fitrl.training.logs import RunLogger
 from fitrl.transforms.task_encoding import strip_task_encoding
 
@@ -77,7 +78,7 @@ def dagger_states(student, teacher, meta: dict, episodes_per_task: int, seed: in
     """Roll the student out on every training subtask; label the visited states with the teachers.
 
     ``episodes_per_task`` seeded episodes per subtask (trial ``k`` of task ``j``: ``episode_seed(seed, j, k)``),
-    batched in one env and run with :func:`fitrl.collectors.rollout.rollout_steps`; every state a slot
+    batched in one env and run with :func:`fitrl.episodes.rollout_steps`; every state a slot
     acted on before its episode ended is kept, with its task id.
 
     Example::
@@ -86,9 +87,6 @@ def dagger_states(student, teacher, meta: dict, episodes_per_task: int, seed: in
         >>> sorted(extra)                                                                  # doctest: +SKIP
         ['observation', 'task_id', 'teacher_loc', 'teacher_scale']
     """
-    from fitrl.collectors.rollout import episode_seed, rollout_steps
-    from fitrl.models.saved_actor import actor_policy
-
     tasks = policy_tasks(meta, "train")
     n = len(tasks) * episodes_per_task
     env = make_policy_env(meta, tasks, n, seed=seed, slot_tasks=[j for j in range(len(tasks))

@@ -100,10 +100,6 @@ class Polygon:
             raise ValueError(f"scale factor must be > 0, got {factor}")
         return Polygon(self.vertices * factor)
 
-    def half_extent(self, direction: np.ndarray) -> float:
-        """Support distance of the polygon along a unit 2-D direction."""
-        return float(np.max(self.vertices @ np.asarray(direction, dtype=np.float64)))
-
     @property
     def area(self) -> float:
         """Enclosed area (shoelace formula, m²)."""

@@ -10,7 +10,7 @@ Example:
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
@@ -101,24 +101,11 @@ def sample_batch_fits(fit_range: FitRange, size: int, sigma: float = 0.02e-3, me
     return out[:size]
 
 
-def task_of_fit(tasks: Sequence[Task], fit: float) -> int:
-    """Index of the subtask whose interval holds ``fit`` (nearest interval outside the range)."""
-    centres = np.array([0.5 * sum(t.interval) if t.interval else t.fit for t in tasks])
-    for j, t in enumerate(tasks):
-        if t.interval and t.interval[0] <= fit <= t.interval[1]:
-            return j
-    return int(np.argmin(np.abs(centres - fit)))
-
-
 def sample_misalignment(task: Task, rng: np.random.Generator) -> np.ndarray:
     """Initial flange error ``[6]``: uniform ±offset in x, y; 0 in z; uniform ±tilt in α, β, γ (rad)."""
     off = rng.uniform(-task.max_offset, task.max_offset, size=2)
     ang = np.deg2rad(rng.uniform(-task.max_tilt_deg, task.max_tilt_deg, size=3))
     return np.array([off[0], off[1], 0.0, *ang])
-
-
-def with_fit(task: Task, fit: float, name: str | None = None) -> Task:
-    return replace(task, fit=float(fit), name=name or task.name)
 
 
 #: Paper §4.4 / Table 6 batch groups: two clearance (G1–G2), three interference inside the trained

@@ -197,11 +197,6 @@ class VariationConfig:
         return cls(**overrides)
 
     @classmethod
-    def for_sensor(cls, sensor: FTSensorSpec, **overrides) -> "VariationConfig":
-        """Realistic variation with the F/T factors of another sensor (``overrides`` win)."""
-        return cls(**{**sensor.variation_ranges(), **overrides})
-
-    @classmethod
     def only(cls, *factors: str, **overrides) -> "VariationConfig":
         """One factor (or a few) at a time, for ablations."""
         return cls(enabled=tuple(factors), **overrides)

@@ -30,13 +30,13 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
-from fitrl.collectors.rollout import rollout_steps
 from fitrl.common.io import json_safe
 from fitrl.envs.config import SimConfig
 from fitrl.envs.kinematics import peg_bottom_pose
 from fitrl.envs.peg_env import FAILURE_CODES, PegInHoleEnv
 from fitrl.envs.tasks import Task
 from fitrl.envs.variation import VariationConfig
+from fitrl.episodes import rollout_steps
 
 OUTCOMES = ("success", "stalled", "force_limit", "vision_limit", "timeout", "physics_fault")
 STALL_WINDOW = 20  # steps

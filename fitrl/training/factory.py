@@ -200,7 +200,8 @@ def make_warmup(cfg: DictConfig, action_dim: int, generator: torch.Generator) ->
 
 
 def actor_meta(cfg: DictConfig, setup: TaskSetup, obs_shape, action_dim: int) -> dict:
-    """What :func:`fitrl.models.saved_actor.load_actor` needs to rebuild the actor and its env."""
+    """What :func:`fitrl.models.saved_actor.load_actor` needs to rebuild the actor and
+    :func:`fitrl.episodes.make_policy_env` its env."""
     return {
         "format": 1,
         "fitrl_version": fitrl.__version__,

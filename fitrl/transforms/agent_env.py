@@ -117,6 +117,9 @@ def make_agent_env(
 ) -> TransformedEnv:
     """Build the full agent env (see module doc). ``task_encoding=False`` for STRL/DR/students.
 
+    ``controller`` defaults to the FVFC with k̂ and the trained configs' Eq. 14 residual share
+    (:data:`~fitrl.transforms.controller.DEFAULT_RESIDUAL_FRACTION`), camera scale and peg height of ``config``.
+
     ``fused=True`` (default) builds the state, its stack and the one-hot as one
     :class:`~fitrl.transforms.state.StateStack` and copies only the root of the step input before the
     controller's inverse (:class:`AgentCompose`); ``fused=False`` as the chain of TorchRL transforms

@@ -55,6 +55,10 @@ DEFAULT_K_HAT = torch.tensor([1.4e-6, 1.4e-6, 6.0e-6, -0.017, -0.017, 0.031, 0.0
 #: the method ``fbcc`` is now :mod:`fitrl.transforms.fbcc`. Kept as the comparison point.
 DEFAULT_FBCC = torch.cat([DEFAULT_K_HAT[:6], torch.zeros(4)])
 
+#: Eq. 14's residual share r of every trained config (``controller.residual_fraction`` of
+#: configs/default.yaml, tests/test_controller.py): a ∈ [−1, 1] spans k̂ ± r · (Table 2 half-range).
+DEFAULT_RESIDUAL_FRACTION = 0.4
+
 MODES = {"fvfc": 10, "mdrl": 6, "constant": 0}
 #: Every mode ``FVFCController(mode=...)`` accepts; ``fbcc`` builds :class:`~fitrl.transforms.fbcc.FBCCController`.
 CONTROLLER_MODES = (*MODES, "fbcc")
@@ -83,7 +87,7 @@ def _xp(x):
 
 
 def gains_from_action(action: torch.Tensor, k_hat: torch.Tensor, action_map: str = "residual",
-                      residual_fraction: float = 0.2, mode: str = "fvfc") -> torch.Tensor:
+                      residual_fraction: float = DEFAULT_RESIDUAL_FRACTION, mode: str = "fvfc") -> torch.Tensor:
     """Eq. 14: k_t = k̂ + a_t, with a ∈ [−1, 1]^A mapped inside Table 2's bounds (see module doc).
 
     ``action`` a tensor or a float32 ndarray (then ``k_hat`` a tensor or ndarray; the result an ndarray)."""
@@ -162,7 +166,8 @@ class FVFCController(Transform):
         return super().__new__(cls)
 
     def __init__(self, mode: str = "fvfc", k_hat: torch.Tensor | Sequence[float] | None = None,
-                 action_map: str = "residual", residual_fraction: float = 0.2, m_per_px: float = 1e-5,
+                 action_map: str = "residual", residual_fraction: float = DEFAULT_RESIDUAL_FRACTION,
+                 m_per_px: float = 1e-5,
                  dz_ref: float = -5e-5, max_translation: float = 1e-4, max_rotation_deg: float = 0.2,
                  peg_height: float = 5e-3, wrench_key=("force", "wrench_p"), vision_key=("vision", "features"),
                  gains_key=("controller", "gains")) -> None:
@@ -222,10 +227,6 @@ class FVFCController(Transform):
         if not finite:
             raise ValueError("policy action contains NaN/Inf")
         return action
-
-    def policy_gains(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """k_t of Eq. 14 from the policy action in ``tensordict`` (zero action: k̂), checked."""
-        return self.gains(self._policy_action(tensordict))
 
     # policy → env
     def _inv_call(self, tensordict: TensorDictBase) -> TensorDictBase:

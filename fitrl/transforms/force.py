@@ -5,7 +5,7 @@ weight (Eq. 4: F'_S), and transport the wrench from O_S to O_P, the centre of th
 region (Eq. 5): F_P = F'_S, M_P = M'_S − r_SP × F'_S with r_SP = (0, 0, −L), L = sensor lever −
 depth/2. Writes ``("force", "wrench_s")`` (F'_S, filtered), ``("force", "wrench_p")`` ([F_P, M_P], the
 signal the controller and the state read) and ``("force", "wrench_p_raw")``: the same Eqs. 4–5 on the
-newest reading alone (no mean filter), for the raw force metrics of :mod:`fitrl.collectors.rollout`.
+newest reading alone (no mean filter), for the raw force metrics of :mod:`fitrl.episodes.rollout`.
 
 The window: ``window`` = 3 control steps (15 ms at 200 Hz) by default. The paper names mean filtering
 without its length; a short window keeps the controller's delay at one step (the mean lags by
