@@ -157,6 +157,24 @@ def apply_checked(cfg: DictConfig, other: Mapping[str, Any], schema: type, *, so
     checked by the schema with strict types. The first refused key is ``error``, one line: ``unknown config
     key 'a.b' (from SOURCE); see SEE`` or ``a.b=VALUE: expected … (from SOURCE)`` (the range of a
     :func:`ranged` field included). A ``Dict[str, Any]`` field is an open mapping: any key, any value. Returns ``cfg``.
+
+    Example::
+
+        >>> @dataclasses.dataclass
+        ... class Schema:
+        ...     mode: Literal["a", "b"] = "a"
+        ...     trials: int = ranged(1)
+        >>> cfg = apply_checked(OmegaConf.structured(Schema), {"trials": 5}, Schema, source="s.yaml", see="s.yaml")
+        >>> cfg.mode, cfg.trials
+        ('a', 5)
+        >>> apply_checked(cfg, {"trials": True}, Schema, source="the overrides", see="s.yaml")
+        Traceback (most recent call last):
+        ...
+        ValueError: trials=True: expected an integer >= 1 (from the overrides)
+        >>> apply_checked(cfg, {"mode": "c"}, Schema, source="the overrides", see="s.yaml")
+        Traceback (most recent call last):
+        ...
+        ValueError: mode='c': expected one of a, b (from the overrides)
     """
     def walk(node: DictConfig, items: Mapping[str, Any], prefix: str, open_map: bool) -> None:
         for key, value in items.items():
