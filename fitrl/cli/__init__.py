@@ -48,8 +48,9 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     process (one per job of ``fitrl run``) should not pay for all eight. With ``argv`` naming a known
     command the others get bare placeholders; no command, ``--help`` or a typo imports them all.
 
-    >>> build_parser(["run-job", "runs/quick", "report"]).parse_args(["run-job", "r", "report"]).name
-    'report'
+    Examples:
+        >>> build_parser(["run-job", "runs/quick", "report"]).parse_args(["run-job", "r", "report"]).name
+        'report'
     """
     chosen = _command_in(argv)
     p = OneLineParser(prog="fitrl", description=__doc__)

@@ -80,8 +80,9 @@ def fit_tasks(fits_mm: list[float], chamfer_mm: float | None = None, deform_um: 
     ``chamfer_mm`` sets the hole's 45° chamfer (0: none, paper G7; default 0.1 mm); ``deform_um`` bulges
     the peg by that many µm (paper G8). Out-of-range values raise a ``ValueError`` naming them.
 
-    >>> [t.name for t in fit_tasks([-0.037, 0.013])]
-    ['f-0.037', 'f+0.013']
+    Examples:
+        >>> [t.name for t in fit_tasks([-0.037, 0.013])]
+        ['f-0.037', 'f+0.013']
     """
     limit = MAX_ABS_FIT * 1e3
     for f in fits_mm:

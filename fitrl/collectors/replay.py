@@ -36,7 +36,7 @@ The loader opens only ``task_buffers.json`` (``json``) and the ``task_j/leaf_<i>
 derives itself (raw bytes → ``torch.frombuffer``); every other file in the folder is ignored. Sizes
 and checksums are checked, so a truncated or damaged file is a ``ValueError`` naming it.
 
-Example:
+Examples:
     >>> from tensordict import TensorDict
     >>> rbs = make_task_buffers(2, capacity_per_task=100, batch_size_per_task=4, storage="lazy", seed=0)
     >>> td = TensorDict({"observation": torch.randn(6, 5, 3), "task_id": torch.tensor([0, 1, 1, 0, 1, 1])}, [6])
@@ -118,7 +118,8 @@ def make_task_buffers(
         storage: ``"memmap"`` (files under ``scratch_dir/task_j``, temp files if ``None``) or
             ``"lazy"`` (RAM).
         scratch_dir: memmap folder; its ``task_j`` sub-folders must not already hold buffers.
-        seed / generator: sampling RNG (``seed`` builds a fresh ``torch.Generator``).
+        seed: seeds a fresh ``torch.Generator`` for sampling.
+        generator: the sampling RNG itself (instead of ``seed``).
         task_key: routing key, int64 ``[*B]`` or ``[*B, 1]`` with values in ``[0, n)``.
     """
     check_int("num_tasks", num_tasks, lo=1)

@@ -37,7 +37,7 @@ class TaskSchedule(Transform):
     Args:
         choose: ``() -> task id``; called once per resetting slot, in slot order.
 
-    Example:
+    Examples:
         >>> from fitrl.transforms.agent_env import make_agent_env
         >>> from fitrl.envs import FitRange, decompose_fit_range
         >>> env = make_agent_env(decompose_fit_range(FitRange()), 1, vision="ground_truth",
@@ -88,7 +88,8 @@ class CollectionPolicy(TensorDictModuleBase):
             the k̂ policy with ``noise_std``.
     """
 
-    def __init__(self, actor, action_dim: int, noise_std: float = 0.1, generator: torch.Generator | None = None,
+    def __init__(self, actor: TensorDictModuleBase, action_dim: int, noise_std: float = 0.1,
+                 generator: torch.Generator | None = None,
                  warming_up: bool = True, warmup: Callable[[TensorDictBase], torch.Tensor] | None = None) -> None:
         super().__init__()
         self.actor = actor

@@ -19,7 +19,7 @@ a balanced data set, which that formula does not give. So three modes are offere
   (:meth:`TaskSelector.record`); a task without a finished episode counts as d_j = 1, and when every
   d_j is 0 the draw is uniform. ``floor`` must lie in (0, 1/n] (1/n: uniform).
 
-Example:
+Examples:
     >>> sel = TaskSelector(4, mode="balanced", seed=0)
     >>> sel.select([10, 3, 7, 3]) in (1, 3)
     True

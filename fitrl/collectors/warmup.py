@@ -17,7 +17,7 @@ component, and a_Fz on top, get the usual Gaussian noise. The buffers then start
 episodes of many shapes, successes and failures, which off-policy SAC learns from. It is a prior on
 the behaviour only: the actor, its loss and the state are unchanged.
 
-Example:
+Examples:
     >>> import torch
     >>> from tensordict import TensorDict
     >>> w = TwoPhaseWarmup(10, entry=(1.0, 1.0), inside=(-1.0, -1.0), switch_mm=(0.8, 0.8), noise_std=0.0)

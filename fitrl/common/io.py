@@ -3,13 +3,13 @@
 Every writer goes through a temporary file in the same folder, is flushed to disk and then
 ``os.replace``-d onto the target, so a reader sees either the old file or the new one.
 
-Example::
-
+Examples:
     >>> import tempfile, pathlib
     >>> p = pathlib.Path(tempfile.mkdtemp()) / "r.json"
-    >>> write_json_atomic(p, {"x": float("nan")})
-    >>> p.read_text()
-    '{\\n "x": null\\n}'
+    >>> write_json_atomic(p, {"x": float("nan")}) == p
+    True
+    >>> p.read_text().split()
+    ['{', '"x":', 'null', '}']
 """
 
 from __future__ import annotations

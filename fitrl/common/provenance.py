@@ -100,8 +100,9 @@ RESULTS_DIR = "benchmarks/results/"
 def _is_new_result(porcelain_line: str) -> bool:
     """``?? benchmarks/results/<file>.json``: an untracked result file (``git status --porcelain``).
 
-    >>> _is_new_result("?? benchmarks/results/seeds_default.json"), _is_new_result(" M fitrl/envs/peg_env.py")
-    (True, False)
+    Examples:
+        >>> _is_new_result("?? benchmarks/results/seeds_default.json"), _is_new_result(" M fitrl/envs/peg_env.py")
+        (True, False)
     """
     return (porcelain_line.startswith("?? ") and porcelain_line[3:].startswith(RESULTS_DIR)
             and porcelain_line.endswith(".json") and "/" not in porcelain_line[3 + len(RESULTS_DIR):])

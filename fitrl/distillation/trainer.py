@@ -14,7 +14,7 @@ Stage III of FVFC-MTRL-PD:
 No environment interaction is needed (the paper's setting); a DAgger stage can reuse
 :func:`label_with_teacher` on states visited by the student.
 
-Example:
+Examples:
     >>> import torch
     >>> from tensordict.nn import NormalParamExtractor, TensorDictModule
     >>> net = torch.nn.Sequential(torch.nn.Flatten(-2), torch.nn.Linear(5 * 4, 2 * 2), NormalParamExtractor())
@@ -204,10 +204,12 @@ def train_student(
         student: module writing ``"loc"``/``"scale"`` from ``"observation"`` (or a
             ``ProbabilisticActor`` around one); trained in place with Adam.
         obs: ``[N, m, D]`` task-free states s_t (already stripped).
-        teacher_loc, teacher_scale: ``[N, A]`` teacher Gaussian parameters (pre-tanh).
+        teacher_loc: ``[N, A]`` teacher Gaussian mean (pre-tanh).
+        teacher_scale: ``[N, A]`` teacher Gaussian standard deviation (pre-tanh).
         epochs: maximum number of passes over the training split.
         batch_size: mini-batch size.
-        lr, weight_decay: Adam settings.
+        lr: Adam learning rate.
+        weight_decay: Adam weight decay.
         val_fraction: share of rows held out (random split, seeded; at least one row each side).
             Neighbouring transitions of one episode are correlated, so the held-out KL is an
             optimistic estimate of generalisation to unseen episodes.

@@ -4,7 +4,7 @@ Each slot has its own ``MjModel`` (its own fit amount, geometry variant and per-
 parameters), set with ``Batch.set_models``; all slots must share the MjData layout, i.e. the same
 cross-section shape (chamfer and deformation may differ). Reads come from live bound arrays.
 
-Example:
+Examples:
     >>> from fitrl.envs.config import SimConfig
     >>> sim = BatchSim(SimConfig(), num_envs=2)
     >>> sim.set_fit(0, -0.03e-3); sim.set_fit(1, 0.01e-3)
@@ -46,8 +46,9 @@ SIM_THREADS_ENV = "FITRL_SIM_THREADS"
 def default_threads() -> int:
     """``$FITRL_SIM_THREADS`` if set (a job beside others on 2 cores uses 1), else min(2, cpus).
 
-    >>> default_threads() >= 1
-    True
+    Examples:
+        >>> default_threads() >= 1
+        True
     """
     env = os.environ.get(SIM_THREADS_ENV)
     if env:

@@ -221,10 +221,11 @@ class EpisodeConfig:
         """The defaults with ``success_depth_mm``, ``start_gap_mm``, ``rim_depth_mm`` given in mm (YAML's unit)
         and ``axial_reward_exempt`` as is.
 
-        >>> EpisodeConfig.from_mm(success_depth_mm=4.0).success_depth
-        0.004
-        >>> EpisodeConfig.from_mm(axial_reward_exempt="past_rim").axial_reward_exempt
-        'past_rim'
+        Examples:
+            >>> EpisodeConfig.from_mm(success_depth_mm=4.0).success_depth
+            0.004
+            >>> EpisodeConfig.from_mm(axial_reward_exempt="past_rim").axial_reward_exempt
+            'past_rim'
         """
         allowed = ("success_depth_mm", "start_gap_mm", "rim_depth_mm", "axial_reward_exempt")
         bad = sorted(set(kw) - set(allowed))

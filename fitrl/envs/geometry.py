@@ -5,7 +5,7 @@ part axis). Its size is its *circumscribed diameter* d (the paper's d_p, d_h). T
 f = d_hole − d_peg (docs/method.md §1, Table 1 sign) sizes the hole as the peg's polygon scaled by
 d_hole / d_peg, so every side of the hole moves outward by ``apothem_i · f / d_peg``.
 
-Example:
+Examples:
     >>> poly = make_cross_section("irregular_hexagon", diameter=0.010)
     >>> round(poly.circumscribed_diameter * 1e3, 6)
     10.0

@@ -12,13 +12,13 @@ Task: ``fit_mm`` (a fit amount f = d_hole − d_peg in mm, start misalignment ``
 ``max_tilt_deg``) or ``task=`` one of the named tasks: the subtasks T1–T4 of the default fit range
 (Eq. 2) or the batch groups G1–G8 (paper Table 6), with their own misalignment and geometry.
 
-Example:
+Examples:
     >>> import gymnasium as gym, fitrl.envs  # registers the id
     >>> env = gym.make("fitrl/PegInHole-v0", fit_mm=-0.03)
     >>> obs, info = env.reset(seed=0)
     >>> obs.shape
     (17,)
-    >>> gym.make("fitrl/PegInHole-v0", task="G7").unwrapped.task.geometry    # doctest: +SKIP
+    >>> gym.make("fitrl/PegInHole-v0", task="G7").unwrapped.task.geometry
     {'chamfer': 0.0}
 """
 

@@ -46,7 +46,7 @@ read). At an episode's first step the window is filled with that step's reading 
 from the reset reading: the first two means can differ, by at most that step's force, with the peg
 0.2 mm above the hole in free air).
 
-Example:
+Examples:
     >>> import numpy as np
     >>> w = np.array([[0.0, 0.0, 5.2, 0.0, 0.0, 0.0]] * 3)            # F'_z = 5.2 N in three cells
     >>> edge, fit = np.array([0.0, 2e-3, 2e-3]), np.array([-6e-5, -6e-5, 2e-5])
@@ -105,11 +105,12 @@ def axial_reward_exempt(edge_depth: np.ndarray, fit: np.ndarray, rim_depth: floa
     does. The paper's reason for the exemption, "a large axial force is inherent and unavoidable" in an
     interference fit, holds once the squeeze has begun; at the rim F_z is how hard the robot presses.
 
-    >>> edge, fit = np.array([0.0, 1e-3, 1e-3]), np.array([-3e-5, -3e-5, 2e-5])
-    >>> axial_reward_exempt(edge, fit, 2e-5).tolist()
-    [True, True, False]
-    >>> axial_reward_exempt(edge, fit, 2e-5, "past_rim").tolist()
-    [False, True, False]
+    Examples:
+        >>> edge, fit = np.array([0.0, 1e-3, 1e-3]), np.array([-3e-5, -3e-5, 2e-5])
+        >>> axial_reward_exempt(edge, fit, 2e-5).tolist()
+        [True, True, False]
+        >>> axial_reward_exempt(edge, fit, 2e-5, "past_rim").tolist()
+        [False, True, False]
     """
     interference = np.asarray(fit) < 0.0
     if rule == "interference":

@@ -30,7 +30,7 @@ drive" say why each choice):
   flange pose. (A mocap flange would kill friction: mocap bodies have no velocity.)
 * **Cameras** — two orthogonal side cameras at the hole mouth, fovy set for the configured px/mm.
 
-Example:
+Examples:
     >>> from fitrl.envs.config import SimConfig
     >>> cell = build_cell(SimConfig())
     >>> set_fit_amount(cell.model, cell, -0.03e-3)

@@ -36,7 +36,7 @@ compensated wrench moved to O_P (Eq. 5). Success: true depth ≥ H. Failure: |F'
 limits or |V_P| over the vision limits (ground truth, at the camera scale). Truncation: T_max steps
 (paid k_f: docs/method.md §2.2 counts it as a failure).
 
-Example:
+Examples:
     >>> from fitrl.envs.tasks import FitRange, decompose_fit_range
     >>> env = PegInHoleEnv(decompose_fit_range(FitRange()), num_envs=4, seed=0)
     >>> td = env.rollout(3)

@@ -2,7 +2,7 @@
 
 Sign convention (paper Table 1, docs/method.md §1): f = d_hole − d_peg; f > 0 clearance, f < 0 interference.
 
-Example:
+Examples:
     >>> tasks = decompose_fit_range(FitRange(-0.04e-3, 0.04e-3), n=4)
     >>> [t.name for t in tasks], [round(t.fit * 1e3, 3) for t in tasks]
     (['T1', 'T2', 'T3', 'T4'], [-0.03, -0.01, 0.01, 0.03])

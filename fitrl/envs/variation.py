@@ -44,7 +44,7 @@ per axis (filtered, at O_P, 50–150 steps) was 0.11–0.14 N, 0.005–0.008 Nm 
 at the paper's smallest reported peaks (0.18 N, 0.002 Nm); with ``FT_SENSOR`` it is 0.007–0.017 N,
 0.0004–0.0006 Nm (``benchmarks/results/force_floor.json``).
 
-Example:
+Examples:
     >>> cfg = VariationConfig.realistic()
     >>> v = sample_variation(cfg, np.random.default_rng(0))
     >>> 0.15 <= v.friction <= 0.30

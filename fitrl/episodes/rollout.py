@@ -137,8 +137,8 @@ def rollout_steps(env, policy: Policy, td: TensorDictBase | None = None, max_ste
         >>> push = torch.zeros(2, 6); push[:, 2] = -5e-5                      # straight down, 50 µm a step
         >>> for s in rollout_steps(env, lambda td: td.set("action", push)):
         ...     depth = s.td["next", "privileged", "depth"][s.live]          # only the running episodes
-        >>> s.t + 1, bool(s.td["next", "info", "success"].all())
-        (104, True)
+        >>> s.t + 1, env.config.episode.min_steps(), bool(s.td["next", "info", "success"].all())  # the fastest
+        (76, 76, True)
     """
     base = getattr(env, "base_env", env)
     if max_steps is None:

@@ -14,7 +14,7 @@ A start is refused before any simulation when its peg bottom lies outside the ep
 limits (|V_P| of Table 2: 60 px = 0.6 mm at 100 px/mm, 5°): such an episode fails at its first step
 and gives no contact measurement (:func:`check_start`).
 
-Example:
+Examples:
     >>> out = run_physics_check([0.02], offset_mm=0.0)
     >>> out["cases"][0]["outcome"]
     'success'

@@ -12,9 +12,9 @@ is valid), ``median_px``, ``p95_px`` (|Δe_x|, |Δe_y| pooled), ``median_deg``, 
 |Δe_β| pooled), Δ = rendered − analytic. It also reports the same split into above-mouth and
 occluded poses, the analytic path against the env's ground truth, and timings.
 
-Example:
-    >>> r = run_vision_check(poses=4, seed=0)      # doctest: +SKIP
-    >>> r["detection_rate"] >= 0.8                 # doctest: +SKIP
+Examples:
+    >>> r = run_vision_check(poses=2, seed=0)
+    >>> r["detection_rate"] >= 0.8
     True
 """
 

@@ -21,7 +21,7 @@ the TorchRL default, so that ``"loc"`` is the Gaussian mean.)
 Written by hand because TorchRL has no distillation loss; it follows the ``LossModule`` contract of
 ``torchrl.objectives`` (``_AcceptedKeys``/``set_keys``, functional parameters, ``"loss_*"`` outputs).
 
-Example:
+Examples:
     >>> import torch
     >>> from tensordict import TensorDict
     >>> from tensordict.nn import TensorDictModule, NormalParamExtractor

@@ -16,7 +16,7 @@ gate order i, f, g, o; equal to ``nn.LSTM`` to float rounding, tested).
 
 Shapes: parameters ``[*G, *shape]``; inputs ``[*G', b, ...]`` with ``G'`` broadcastable to ``G``.
 
-Example:
+Examples:
     >>> import torch
     >>> lin = torch.nn.Linear(3, 2)
     >>> w = torch.stack([lin.weight, 2 * lin.weight]); b = torch.stack([lin.bias, lin.bias])

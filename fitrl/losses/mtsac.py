@@ -64,9 +64,10 @@ class MTSACLoss(SACLoss):
 
     Keyword Args:
         num_tasks: number of tasks ``n``; task ids must lie in ``[0, n)``.
-        num_qvalue_nets, loss_function, alpha_init, min_alpha, max_alpha, action_spec, fixed_alpha,
-        target_entropy, delay_actor, delay_qvalue, separate_losses: as in ``SACLoss``. ``alpha_init``
-            initialises every ``α_j``; ``log_alpha`` has shape ``[num_tasks]``.
+        num_qvalue_nets: as in ``SACLoss``, and so are ``loss_function``, ``alpha_init``, ``min_alpha``,
+            ``max_alpha``, ``action_spec``, ``fixed_alpha``, ``target_entropy``, ``delay_actor``,
+            ``delay_qvalue`` and ``separate_losses``. ``alpha_init`` initialises every ``α_j``;
+            ``log_alpha`` has shape ``[num_tasks]``.
         deactivate_vmap: as in ``SACLoss``; default ``True`` (``nn.LSTM`` has no vmap rule). The forward
             here loops over the critics itself, so this only affects inherited helpers.
         split_tasks: group the batch by task and run the networks once per task (default ``True``;
@@ -92,7 +93,7 @@ class MTSACLoss(SACLoss):
     buffer are not applied (per-task means are unweighted); the
     per-sample ``td_error`` is still written to the input under ``tensor_keys.priority``.
 
-    Example:
+    Examples:
         >>> from tensordict import TensorDict
         >>> from fitrl.models.networks import make_actor, make_qvalue
         >>> from fitrl.losses import pcgrad_backward

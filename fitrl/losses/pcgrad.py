@@ -37,7 +37,7 @@ _REDUCTIONS = ("mean", "sum")
 def pcgrad_order(n: int, generator: torch.Generator | None = None, device=None) -> Tensor:
     """Random visiting order ``[n, n-1]``: row ``i`` is a random permutation of ``{0..n-1} \\ {i}``.
 
-    Example:
+    Examples:
         >>> o = pcgrad_order(3, torch.Generator().manual_seed(0))
         >>> o.shape, bool((o != torch.arange(3)[:, None]).all())
         (torch.Size([3, 2]), True)
@@ -72,7 +72,7 @@ def pcgrad(
     Returns:
         ``[P]`` combined gradient (and the stats dict when ``return_stats``).
 
-    Example:
+    Examples:
         >>> g = torch.tensor([[1.0, 0.0], [-1.0, 1.0]])
         >>> pcgrad(g, "sum")  # g0' = [0.5, 0.5], g1' = [0, 1]
         tensor([0.5000, 1.5000])
@@ -158,7 +158,7 @@ def pcgrad_backward(
     Returns:
         The :func:`pcgrad` stats (``conflict_frac``, ``projection_frac``; 0-d tensors).
 
-    Example:
+    Examples:
         >>> w = torch.nn.Parameter(torch.zeros(2))
         >>> losses = torch.stack([-(w[0]), (w[0] - w[1])])  # grads [-1, 0] and [1, -1]: conflict
         >>> stats = pcgrad_backward(losses, [w], reduction="sum")
@@ -212,7 +212,7 @@ def pcgrad_backward(
 def write_flat_grad(flat: Tensor, params: Sequence[torch.nn.Parameter], accumulate: bool = True) -> None:
     """Write a flat ``[P]`` gradient into the ``.grad`` of ``params`` (in order; adds when ``accumulate``).
 
-    Example:
+    Examples:
         >>> w, b = torch.nn.Parameter(torch.zeros(2, 2)), torch.nn.Parameter(torch.zeros(2))
         >>> write_flat_grad(torch.arange(6.0), [w, b])
         >>> b.grad

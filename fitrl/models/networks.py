@@ -76,7 +76,7 @@ NETWORK_PRESETS: dict[str, dict[str, Any]] = {
 def network_kwargs(preset: str | dict[str, Any]) -> dict[str, Any]:
     """Return the :func:`make_actor` / :func:`make_qvalue` keyword arguments of a preset.
 
-    Example:
+    Examples:
         >>> actor = make_actor((5, 40), 10, **network_kwargs("tiny"))
     """
     if isinstance(preset, str):
@@ -117,7 +117,7 @@ def _check_common(
 class StackEncoder(nn.Module):
     """Feature extractor over a frame stack ``[*B, m, D] -> [*B, out_features]``.
 
-    Example:
+    Examples:
         >>> enc = StackEncoder((5, 40), "lstm", lstm_hidden=32)
         >>> enc(torch.zeros(7, 5, 40)).shape
         torch.Size([7, 32])
@@ -169,7 +169,7 @@ class _ActorNet(nn.Module):
 class QNet(nn.Module):
     """``Q(s, a) = head([encoder(s), a])``; :meth:`encode` and :meth:`q_from_encoding` split the two.
 
-    Example:
+    Examples:
         >>> q = QNet(StackEncoder((5, 12), "mlp"), 3, (16,))
         >>> enc = q.encode(torch.zeros(4, 5, 12))
         >>> q.q_from_encoding(enc, torch.zeros(4, 3)).shape
@@ -217,7 +217,7 @@ def make_actor(
     Reads ``observation_key`` ``[*B, m, D]``, writes ``"loc"``, ``"scale"``, ``action_key`` and its
     log-probability (``return_log_prob=True``).
 
-    Example:
+    Examples:
         >>> from tensordict import TensorDict
         >>> actor = make_actor((5, 40), 10, lstm_hidden=32, mlp_hidden=(64, 64))
         >>> td = actor(TensorDict({"observation": torch.randn(3, 5, 40)}, [3]))
@@ -269,7 +269,7 @@ def make_qvalue(
     and reused for several actions. ``layer_norm`` puts a ``LayerNorm`` after each hidden layer of the
     head (before the ReLU), as in RLPD (Ball et al. 2023), against critic divergence.
 
-    Example:
+    Examples:
         >>> from tensordict import TensorDict
         >>> q = make_qvalue((5, 40), 10, extractor="mlp", mlp_hidden=(64,))
         >>> td = TensorDict({"observation": torch.randn(3, 5, 40), "action": torch.zeros(3, 10)}, [3])

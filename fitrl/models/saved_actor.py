@@ -15,8 +15,14 @@ The env and controller the meta describes, and the actor as a policy, are built 
 :mod:`fitrl.episodes.policy_env`.
 
 Examples:
-    >>> actor, meta = load_actor("runs/my-run", which="best")         # doctest: +SKIP
-    >>> best_step = meta["weights"]["best"]["step"]                   # doctest: +SKIP
+    >>> import tempfile
+    >>> meta = {"format": 1, "fitrl_version": fitrl.__version__, "obs_shape": [3, 17], "action_dim": 6, "network": {}}
+    >>> run = tempfile.mkdtemp()                                      # `fitrl train` writes runs/<name>/
+    >>> save_actor(run, build_actor(meta), meta, "best", step=0).name  # here: random weights
+    'actor_best.pt'
+    >>> actor, meta = load_actor(run, which="best")
+    >>> meta["weights"]["best"]
+    {'file': 'actor_best.pt', 'step': 0}
 """
 
 from __future__ import annotations

@@ -10,7 +10,7 @@ kept as the best / final actor and distilled. A thin wrapper over PyTorch's
 
     θ̄ ← (1 - τ) θ̄ + τ θ          (horizon ≈ 1/τ updates; the first update copies θ)
 
-Example:
+Examples:
     >>> import torch
     >>> net = torch.nn.Linear(2, 1)
     >>> avg = ActorAverage(net, tau=0.5)

@@ -25,7 +25,8 @@ class TrainMetrics:
     Args:
         stat_names: :meth:`SACUpdater.stat_names` (the layout of each stats vector).
         task_names: the training tasks (``task_id`` order).
-        step, updates: where the run starts (the first speeds are measured from there).
+        step: the env step the run starts at (the first speeds are measured from there).
+        updates: the update count the run starts at.
         log_interval: a log line every ``log_interval`` updates (every ``log_interval`` steps while no
             update runs, e.g. during warm-up).
     """

@@ -5,7 +5,7 @@ vision model (analytic with noise, rendered, or ground truth), the state and its
 (``fused=True``) the state chain is one :class:`~fitrl.transforms.state.StateStack` and the chain an
 :class:`AgentCompose`; ``fused=False`` keeps TorchRL's composed transforms (same keys, specs, values).
 
-Example:
+Examples:
     >>> from fitrl.envs import FitRange, decompose_fit_range
     >>> env = make_agent_env(decompose_fit_range(FitRange()), num_envs=4, seed=0)
     >>> env.reset()["observation"].shape  # [N, m, D + n]

@@ -21,7 +21,7 @@ channel is used: FVFC-CP with k̂ — a zero action gives exactly k̂; with k_V 
 vision-free "FBCC" of fitrl ≤ 0.2, kept for comparison), and ``fbcc``, which builds the
 feature-based compliance controller of :mod:`fitrl.transforms.fbcc` (after [9]) instead.
 
-Example:
+Examples:
     >>> import torch
     >>> k = gains_from_action(torch.zeros(1, 10), DEFAULT_K_HAT, "residual")
     >>> torch.allclose(k, DEFAULT_K_HAT.expand(1, 10))
@@ -146,7 +146,8 @@ class FVFCController(Transform):
         mode: ``fvfc`` | ``mdrl`` | ``constant`` | ``fbcc`` (see module doc; ``fbcc`` returns an
             :class:`~fitrl.transforms.fbcc.FBCCController`, ``k_hat`` its gains, None: its untuned prior).
         k_hat: constant gains k̂ ``[10]`` (or ``[N, 10]``, one set per env, for gain searches).
-        action_map, residual_fraction: Eq. 14 mapping.
+        action_map: the Eq. 14 mapping of actions to gains.
+        residual_fraction: the Eq. 14 residual share around ``k_hat``.
         m_per_px: camera scale (metres per pixel; 1e-5 for 100 px/mm).
         peg_height: for the O_P → O_R lever.
     """

@@ -44,7 +44,7 @@ Gains (constant, :data:`FBCC_GAIN_NAMES`): k_F,x, k_F,y, k_F,z (m/N), k_M,x,y,z 
 the vision gains' k_V,x,y range, d_ins 0.05–1 mm. Tuned values come from ``configs/gains/fbcc.yaml``
 (:func:`fitrl.transforms.methods.tuned_gains`), written by ``benchmarks/tools/gain_search.py --method fbcc``.
 
-Example:
+Examples:
     >>> import torch
     >>> w = torch.tensor([[0.0, 0.0, 2.0, 0.0, -6e-3, 0.0]])  # rim contact 3 mm in +x of the axis
     >>> inc = fbcc_increment(FBCC_PRIOR.unsqueeze(0), w, torch.zeros(1))
@@ -154,9 +154,13 @@ class FBCCController(Transform):
 
     Args:
         gains: ``[9]`` (or ``[N, 9]``, one set per env, for gain searches), :data:`FBCC_GAIN_NAMES`.
-        dz_ref, max_translation, max_rotation_deg: as the FVFC's.
+        dz_ref: as the FVFC's.
+        max_translation: as the FVFC's.
+        max_rotation_deg: as the FVFC's.
         peg_height: for the O_P → O_R lever.
-        f_contact, k_cup, radius: Eqs. F1–F3 constants.
+        f_contact: contact threshold F_c (N, Eqs. F1–F2).
+        k_cup: nominal cup axial stiffness (N/m, Eq. F3).
+        radius: peg circumradius r_peg bounding ê (m, Eq. F2).
         m_per_px: accepted (and unused) so callers that build controllers by mode can pass it.
     """
 

@@ -11,7 +11,7 @@ The window: ``window`` = 3 control steps (15 ms at 200 Hz) by default. The paper
 without its length; a short window keeps the controller's delay at one step (the mean lags by
 (window − 1)/2 steps) while it divides white sensor noise by √window.
 
-Example:
+Examples:
     >>> from fitrl.envs import PegInHoleEnv, FitRange, decompose_fit_range
     >>> from torchrl.envs import TransformedEnv
     >>> base = PegInHoleEnv(decompose_fit_range(FitRange()), num_envs=2, seed=0)

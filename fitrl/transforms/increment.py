@@ -3,7 +3,7 @@
 A controller computes its pose increment at O_P (the centre of the peg's inserted region, docs/method.md
 §3.1); the robot moves the flange origin O_R (the cup pivot) ``l`` metres above O_P on the peg axis.
 
-Example:
+Examples:
     >>> import torch
     >>> inc = clamp_increment(torch.tensor([[3e-4, 0, 0, 0, 0, 0.1]]), 1e-4, 0.2)
     >>> [round(v, 6) for v in inc[0].tolist()]

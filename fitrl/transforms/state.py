@@ -13,7 +13,7 @@ frame last); then
 :class:`~fitrl.transforms.TaskEncoding` appends the one-hot to every frame. :class:`StateStack` is that
 chain in one pass (``state_transforms(fused=True)``, the agent env's default): same keys, specs, values.
 
-Example:
+Examples:
     >>> spec = StateSpec()
     >>> spec.dim
     29

@@ -20,7 +20,7 @@ TorchRL has no transform that interleaves a one-hot per frame, so both are writt
   on ``extend`` through ``_inv_call`` (the buffer's ``Compose`` calls a child's ``_inv_call``, never its
   ``inv``).
 
-Example:
+Examples:
     >>> import torch
     >>> obs = torch.zeros(2, 5, 3)                      # [B, m, D]
     >>> enc = encode_task(obs, torch.tensor([0, 2]), num_tasks=4)
@@ -311,11 +311,12 @@ class TaskEncoding(_TaskCodeTransform):
         invert_on_write: in a replay buffer, strip the encoding on ``extend`` (store ``s_t``) and
             re-encode on ``sample``; saves ``m·n`` floats per observation.
 
-    Example:
-        >>> from torchrl.envs import TransformedEnv
-        >>> env = TransformedEnv(base_env, TaskEncoding(4))    # doctest: +SKIP
-        >>> env.reset()["observation"].shape[-1] == base_env.reset()["observation"].shape[-1] + 4  # doctest: +SKIP
-        True
+    Examples:
+        >>> from tensordict import TensorDict
+        >>> td = TensorDict({"observation": torch.zeros(2, 3, 17), "task_id": torch.tensor([0, 2])}, [2])
+        >>> out = TaskEncoding(4)(td)          # in an env: TransformedEnv(base_env, TaskEncoding(4))
+        >>> out["observation"].shape, out["observation"][1, 0, -4:].tolist()
+        (torch.Size([2, 3, 21]), [0.0, 0.0, 1.0, 0.0])
     """
 
     _encode = True
@@ -348,7 +349,7 @@ class TaskStrip(_TaskCodeTransform):
         out_key: where to write the stripped observation (default: overwrite ``in_key``).
         validate: check that the stripped entries are a one-hot (one reduction per call).
 
-    Example:
+    Examples:
         >>> from tensordict import TensorDict
         >>> td = TensorDict({"observation": encode_task(torch.zeros(3, 5, 4), torch.tensor([0, 1, 2]), 3)}, [3])
         >>> TaskStrip(3)(td)["observation"].shape

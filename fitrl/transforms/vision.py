@@ -38,7 +38,7 @@ Bias source (``bias_source``): ``"auto"`` (default) uses the env's drawn
 a non-zero bias and the env's variation has ``camera`` on, otherwise draws it from the seed with
 this config's ranges; ``"seed"`` always draws; ``"env"`` requires the env's value.
 
-Example:
+Examples:
     >>> from torchrl.envs import TransformedEnv
     >>> from fitrl.envs import PegInHoleEnv, FitRange, decompose_fit_range
     >>> base = PegInHoleEnv(decompose_fit_range(FitRange()), num_envs=2, seed=0)
@@ -132,7 +132,11 @@ class VisionFeatures(Transform):
         config: the measurement model (:class:`VisionConfig`; default the realistic one).
         mode: overrides ``config.mode`` (``"analytic"`` | ``"rendered"``).
         geometry: peg geometry for the analytic visibility test (default the env's).
-        pose_key, seed_key: inputs; features_key, valid_key, valid_cam_key: outputs.
+        pose_key: input key of the poses.
+        seed_key: input key of the per-episode noise seeds.
+        features_key: output key of the features.
+        valid_key: output key of the validity flags.
+        valid_cam_key: output key of the per-camera validity flags.
     """
 
     def __init__(

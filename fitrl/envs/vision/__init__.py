@@ -63,7 +63,7 @@ Paths:
   hole part, black background). The teach-in takes 3 render pairs per mesh/camera set and is cached.
   :func:`annotate` draws what was found.
 
-Example:
+Examples:
     >>> import numpy as np
     >>> from fitrl.envs.config import SimConfig
     >>> vis = AnalyticVision.from_config(SimConfig())

@@ -8,6 +8,7 @@ in :class:`fitrl.transforms.vision.VisionFeatures`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import mujoco
@@ -16,7 +17,7 @@ import numpy as np
 from fitrl.envs.config import GeometryConfig, SimConfig
 from fitrl.envs.geometry import Polygon, make_cross_section
 from fitrl.envs.kinematics import rot_xyz
-from fitrl.envs.vision.camera import camera_pair
+from fitrl.envs.vision.camera import PinholeCamera, camera_pair
 
 @dataclass
 class VisionResult:
@@ -44,7 +45,7 @@ class AnalyticVision:
         min_edge_px: shortest visible side edge that still gives an angle.
     """
 
-    def __init__(self, cameras, polygon: Polygon, peg_height: float, margin_px: float = 4.0,
+    def __init__(self, cameras: Sequence[PinholeCamera], polygon: Polygon, peg_height: float, margin_px: float = 4.0,
                  min_edge_px: float = 20.0) -> None:
         self.cameras = tuple(cameras)
         if len(self.cameras) != 2:

@@ -81,9 +81,16 @@ def camera_references(model: mujoco.MjModel, cfg: CameraConfig) -> tuple[CameraR
 class RenderedVision:
     """Rendered path: render both cameras, extract, return V_P like :class:`AnalyticVision`.
 
-    Example:
-        >>> rv = RenderedVision(SimConfig().camera)                    # doctest: +SKIP
-        >>> feats, valid, dets, imgs = rv.features(model, data)        # doctest: +SKIP
+    Examples:
+        >>> from fitrl.envs.config import SimConfig
+        >>> from fitrl.envs.model_builder import build_cell
+        >>> cfg = SimConfig()
+        >>> model = build_cell(cfg).model
+        >>> data = mujoco.MjData(model)
+        >>> set_peg_pose(model, data, np.array([1e-4, 0.0, 5e-4, 0.0, 0.0, 0.0]))  # 0.1 mm off in x, above the hole
+        >>> feats, valid, dets, imgs = RenderedVision(cfg.camera).features(model, data)
+        >>> valid.tolist(), imgs[0].shape, bool(abs(feats[0] + 10.0) < 1.0)       # e_x ≈ −10 px at 100 px/mm
+        ([True, True], (480, 1280, 3), True)
     """
 
     def __init__(self, cfg: CameraConfig, max_shift: int = 12) -> None:
