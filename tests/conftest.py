@@ -8,6 +8,23 @@ os.environ.setdefault("RL_WARNINGS", "False")
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("PYOPENGL_PLATFORM", "egl")
 
+# Under pytest-xdist (make test: -n 2) each worker gets its share of the cores, torch's threads and MuJoCo's
+# batch threads alike, so two workers on two cores do not oversubscribe them.
+_WORKERS = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
+_THREADS = max(1, min(2, (os.cpu_count() or 1) // max(1, _WORKERS)))
+if _WORKERS > 1:
+    os.environ.setdefault("FITRL_SIM_THREADS", str(_THREADS))
+
+import pytest  # noqa: E402
 import torch  # noqa: E402
 
-torch.set_num_threads(max(1, min(2, os.cpu_count() or 1)))
+torch.set_num_threads(_THREADS)
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The quick pipeline (``@pytest.mark.pipeline``, minutes) belongs to the slow tier: ``make test``
+    (``-m "not slow"``) leaves it out, ``make test-all`` runs it. Runs before ``-m`` deselects."""
+    for item in items:
+        if item.get_closest_marker("pipeline") is not None and item.get_closest_marker("slow") is None:
+            item.add_marker(pytest.mark.slow)
