@@ -27,9 +27,15 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from fitrl.episodes import CellResult, EpisodeRecord
+from fitrl.collectors.ray_collection import RayWorkerLost, connect, import_ray
+from fitrl.common.validate import check_choice, check_int
+from fitrl.envs.batch_sim import SIM_THREADS_ENV
 from fitrl.envs.tasks import Task
 from fitrl.envs.variation import VariationConfig
+from fitrl.episodes import CellResult, EpisodeRecord
+from fitrl.evaluation.evaluate import check_run_method, evaluate_method
+from fitrl.models.saved_actor import META_FILE, WEIGHT_FILES, load_actor
+from fitrl.transforms.methods import method_spec
 
 __all__ = ["EVAL_BACKENDS", "EvalCell", "evaluate_cells"]
 
@@ -57,8 +63,6 @@ class EvalCell:
 
     def run(self) -> tuple[list[CellResult], list[EpisodeRecord]]:
         """Evaluate here (what a worker does)."""
-        from fitrl.evaluation.evaluate import evaluate_method
-
         return evaluate_method(self.method, list(self.tasks), self.trials, self.seed, self.variation,
                                vision=self.vision, run_dir=self.run_dir, which=self.which,
                                k_hat=None if self.k_hat is None else list(self.k_hat),
@@ -87,16 +91,12 @@ def evaluate_cells(cells: Sequence[EvalCell], *, backend: str = "ray", workers: 
         ValueError: bad arguments, a learned method without its run, a cluster too small.
         ConnectionError: no cluster at ``address``; a worker that died (names its cell).
     """
-    from fitrl.common.validate import check_choice, check_int
-
     check_choice("backend", backend, EVAL_BACKENDS)
     cells = list(cells)
     if workers is not None:
         check_int("workers", workers, lo=1)
     if backend == "local" or not cells:
         return [_echoed(c, echo).run() for c in cells]
-    from fitrl.collectors.ray_collection import import_ray
-
     try:
         import_ray("backend='ray'")
     except ImportError as e:  # a usage error here: the CLI prints it as one line
@@ -113,10 +113,6 @@ def _echoed(cell: EvalCell, echo) -> EvalCell:
 
 def _run_files(cell: EvalCell) -> dict[str, bytes] | None:
     """A learned method's actor files (checked as the local evaluation would), to ship to the worker."""
-    from fitrl.evaluation.evaluate import check_run_method
-    from fitrl.models.saved_actor import META_FILE, WEIGHT_FILES, load_actor
-    from fitrl.transforms.methods import method_spec
-
     if not method_spec(cell.method).learned:
         return None
     if cell.run_dir is None:
@@ -131,8 +127,6 @@ def _remote_cell(cell: EvalCell, files: dict[str, bytes] | None):
     """Runs on a worker: the cell, from a scratch copy of its run's actor files when it has some."""
     import torch
 
-    from fitrl.envs.batch_sim import SIM_THREADS_ENV
-
     torch.set_num_threads(_SIM_THREADS)
     os.environ[SIM_THREADS_ENV] = str(_SIM_THREADS)  # this task's process holds one CPU
     if files is None:
@@ -146,8 +140,6 @@ def _remote_cell(cell: EvalCell, files: dict[str, bytes] | None):
 def _on_ray(cells: list[EvalCell], files: list, workers: int | None, address: str | None, echo):
     """Up to ``workers`` cells at once as Ray tasks of 1 CPU; a task whose worker dies is run again
     (up to :data:`_RETRIES` times: a cell is deterministic, so a rerun gives the same numbers)."""
-    from fitrl.collectors.ray_collection import RayWorkerLost, connect
-
     want = workers
     if want is None and address is None:
         want = max(1, min(len(cells), os.cpu_count() or 1))
