@@ -1,4 +1,4 @@
-"""loss.update=fused (fitrl.losses.fused) gives the reference PCGrad update to float rounding."""
+"""loss.update_path=fused (fitrl.losses.fused) gives the reference PCGrad update to float rounding."""
 
 import copy
 
@@ -37,7 +37,7 @@ def _updaters(net: dict, *, obs=OBS, a=A, n_tasks=TASKS, layer_norm=False, compi
         loss = MTSACLoss(copy.deepcopy(actor), copy.deepcopy(qs), num_tasks=n_tasks, alpha_init=0.2,
                          compile_recurrence=compile, **(loss_kw or {}))
         loss.make_value_estimator(ValueEstimators.TD0, gamma=0.95)
-        out.append(SACUpdater(loss, update=path, seed=7, **upd))
+        out.append(SACUpdater(loss, update_path=path, seed=7, **upd))
     return out
 
 
@@ -97,7 +97,7 @@ def test_an_unsorted_batch_runs_the_reference_update_and_says_so():
     net = network_kwargs("tiny")
     ref, fused = _updaters(net)
     order = [2, 0, 1, 1, 0, 2, 0, 1, 2]
-    with pytest.warns(RuntimeWarning, match="loss.update='fused'.*reference update"):
+    with pytest.warns(RuntimeWarning, match="loss.update_path='fused'.*reference update"):
         _run_both(ref, fused, [_batch(TASKS, 3, order=order, seed=s) for s in range(3)])
 
 
@@ -108,13 +108,13 @@ def test_fused_refused_where_it_does_not_apply():
     qs = [make_qvalue(OBS, A, **net) for _ in range(2)]
     loss = MTSACLoss(actor, qs, num_tasks=TASKS)
     loss.make_value_estimator(ValueEstimators.TD0, gamma=0.9)
-    with pytest.raises(ValueError, match=r"^loss.update='fused': it needs PCGrad"):
-        SACUpdater(loss, update="fused", pcgrad=False)
-    with pytest.raises(ValueError, match=r"^loss.update=.compiled.: expected one of reference, fused$"):
-        SACUpdater(loss, update="compiled")
+    with pytest.raises(ValueError, match=r"^loss.update_path='fused': it needs PCGrad"):
+        SACUpdater(loss, update_path="fused", pcgrad=False)
+    with pytest.raises(ValueError, match=r"^loss.update_path=.compiled.: expected one of reference, fused$"):
+        SACUpdater(loss, update_path="compiled")
     loss.make_value_estimator(ValueEstimators.TDLambda, gamma=0.9)
-    with pytest.raises(ValueError, match=r"^loss.update='fused': it needs the TD\(0\) value estimator"):
-        SACUpdater(loss, update="fused")
+    with pytest.raises(ValueError, match=r"^loss.update_path='fused': it needs the TD\(0\) value estimator"):
+        SACUpdater(loss, update_path="fused")
 
 
 @pytest.mark.slow
@@ -122,3 +122,20 @@ def test_compiled_fused_equals_compiled_reference():
     ref, fused = _updaters(network_kwargs("tiny"), compile=True)
     _run_both(ref, fused, [_batch(TASKS, 4, seed=s) for s in range(3)])
     assert fused.fused is not None and fused.fused.compile and not fused.fused.failed
+
+
+@pytest.mark.parametrize("update", ["reference", "fused"])
+def test_the_config_picks_the_update(update):
+    from fitrl.training.config import ConfigError, load_config
+    from fitrl.training.factory import make_loss, make_networks, make_updater
+
+    cfg = load_config("tiny", [f"loss.update_path={update}"])
+    actor, qs = make_networks(cfg, (5, 24), 10)
+    up = make_updater(cfg, make_loss(cfg, actor, qs, num_tasks=4), seed=0)
+    assert up.update_path == update and (up.fused is not None) is (update == "fused")
+    with pytest.raises(ConfigError, match="loss.update_path"):
+        load_config("tiny", ["loss.update_path=fast"])
+    cfg = load_config("tiny", ["loss.update_path=fused", "loss.pcgrad=false"])
+    with pytest.raises(ValueError, match=r"^loss.update_path='fused': it needs PCGrad over more than one task; "
+                                         r"use loss.update_path=reference$"):
+        make_updater(cfg, make_loss(cfg, actor, qs, num_tasks=4), seed=0)

@@ -1,4 +1,4 @@
-"""The whole PCGrad learner step as two pure tensor functions, compiled once (``loss.update: fused``).
+"""The whole PCGrad learner step as two pure tensor functions, compiled once (``loss.update_path: fused``).
 
 :meth:`MTSACLoss.task_gradients` (the ``reference`` path) already batches the tasks and the twin critics
 (:mod:`fitrl.losses.grouped`), but runs through TensorDict parameter swaps, ``torch.distributions``
@@ -22,7 +22,7 @@ Supported: :class:`~fitrl.losses.MTSACLoss` on fitrl's networks (:func:`can_grou
 extractor, Linear/ReLU/LayerNorm heads, TanhNormal actor on ``[-1, 1]``), every parameter trainable, a
 TD(0) value estimator without reward averaging, and balanced, task-sorted batches (the per-task
 buffers' mini-batches). :func:`fused_support` names what is not; the updater then refuses
-``loss.update: fused`` in one line, and an odd batch at run time runs the reference update (warned once).
+``loss.update_path: fused`` in one line, and an odd batch at run time runs the reference update (warned once).
 """
 
 from __future__ import annotations

@@ -159,7 +159,7 @@ def make_updater(cfg: DictConfig, loss: MTSACLoss, seed: int) -> SACUpdater:
                       lr_alpha=float(lo.lr_alpha), tau=float(lo.tau), pcgrad=bool(lo.pcgrad),
                       pcgrad_reduction=lo.pcgrad_reduction, pcgrad_scope=str(lo.pcgrad_scope),
                       critic_warmup_updates=int(lo.critic_warmup_updates),
-                      fused_adam=ADAM_KERNELS[str(lo.adam_kernel)], seed=seed)
+                      fused_adam=ADAM_KERNELS[str(lo.adam_kernel)], seed=seed, update_path=str(lo.update_path))
 
 
 def make_buffers(cfg: DictConfig, num_tasks: int, scratch_dir: str | os.PathLike | None, seed: int):

@@ -14,7 +14,7 @@ Without PCGrad (one task, or ``pcgrad=False``) the three scalar losses are summe
 once. No ``.item()``: :meth:`SACUpdater.update` returns one detached stats vector (names in
 :meth:`SACUpdater.stat_names`) that the loop averages every few updates.
 
-Two implementations of the PCGrad step (``update``, config ``loss.update``): ``"reference"`` runs the
+Two implementations of the PCGrad step (``update_path``, config ``loss.update_path``): ``"reference"`` runs the
 lines above (TensorDict parameter swaps, one ``torch.autograd.grad``, eager PCGrad); ``"fused"`` runs
 the same arithmetic as two compiled graphs (:class:`fitrl.losses.fused.FusedStep`: the no-grad target,
 then losses, per-task gradients and Eq. 20 in one) and one ``torch._foreach_lerp_`` for the targets;
@@ -40,7 +40,7 @@ from fitrl.losses.fused import FusedStep, fused_support
 __all__ = ["PCGRAD_SCOPES", "UPDATES", "SACUpdater"]
 
 PCGRAD_SCOPES = ("joint", "per_critic")
-#: ``SACUpdater(update=...)`` / ``loss.update``: the PCGrad step's implementation (module docstring)
+#: ``SACUpdater(update_path=...)`` / ``loss.update_path``: the PCGrad step's implementation (module docstring)
 UPDATES = ("reference", "fused")
 
 
@@ -85,9 +85,9 @@ class SACUpdater:
         fused_adam: PyTorch's fused Adam kernel (one kernel over all parameters; the same update rule as
             the per-parameter loop, not equal to the last bit). None: fused where PyTorch supports the
             parameters' device (CPU, CUDA).
-        update: ``"reference"`` or ``"fused"`` (module docstring). ``"fused"`` needs PCGrad on (more than
+        update_path: ``"reference"`` or ``"fused"`` (module docstring). ``"fused"`` needs PCGrad on (more than
             one task) and a loss :func:`fitrl.losses.fused.fused_support` accepts, else a one-line
-            ``ValueError`` naming ``loss.update``; it is compiled when the loss compiles its recurrence
+            ``ValueError`` naming ``loss.update_path``; it is compiled when the loss compiles its recurrence
             (``loss.lstm_recurrence: compiled``). A batch that is not balanced and sorted by task runs the
             reference step instead (warned once).
     """
@@ -95,7 +95,7 @@ class SACUpdater:
     def __init__(self, loss: MTSACLoss, *, lr_actor: float = 3e-4, lr_critic: float = 3e-4,
                  lr_alpha: float = 3e-4, tau: float = 0.005, pcgrad: bool = True,
                  pcgrad_reduction: str = "mean", pcgrad_scope: str = "joint", critic_warmup_updates: int = 0,
-                 seed: int = 0, fused_adam: bool | None = None, update: str = "reference") -> None:
+                 seed: int = 0, fused_adam: bool | None = None, update_path: str = "reference") -> None:
         self.loss = loss
         self.num_tasks = int(loss.num_tasks)
         self.actor_params = _params(loss.actor_network_params)
@@ -118,12 +118,12 @@ class SACUpdater:
         self.generator = torch.Generator(device=device).manual_seed(int(seed))
         self.updates = 0
         self._zero = torch.zeros((), device=device)
-        self.update_path = check_choice("loss.update", update, UPDATES)
+        self.update_path = check_choice("loss.update_path", update_path, UPDATES)
         self.fused: FusedStep | None = None
         if self.update_path == "fused":
             why = "it needs PCGrad over more than one task" if not self.use_pcgrad else fused_support(loss)
             if why is not None:
-                raise ValueError(f"loss.update='fused': {why}; use loss.update=reference")
+                raise ValueError(f"loss.update_path='fused': {why}; use loss.update_path=reference")
             self.fused = FusedStep(loss, pcgrad_reduction=pcgrad_reduction,
                                    critic_slices=self._critic_slices if self.pcgrad_scope == "per_critic" else None,
                                    compile=bool(loss.compile_recurrence))
@@ -198,7 +198,7 @@ class SACUpdater:
             ok = bool((task.view(n, -1) == ids[:, None]).all())
         if not ok and not self._warned_batch:
             self._warned_batch = True
-            warnings.warn("loss.update='fused': a batch that is not balanced and sorted by task; running "
+            warnings.warn("loss.update_path='fused': a batch that is not balanced and sorted by task; running "
                           "the reference update for such batches", RuntimeWarning, stacklevel=3)
         return ok
 
