@@ -6,6 +6,9 @@
                 (Eq. 20) separately for the actor and the critics, Adam, SoftUpdate; the LSTM recurrences
                 as ``--recurrence`` (default ``compiled``, the config default ``loss.lstm_recurrence``).
 (c) ``mtsac_eager``: (b) with the eager recurrence (``loss.lstm_recurrence=eager``), when (b) is compiled.
+(d) ``mtsac_fused``: (b) through ``loss.update_path=fused`` (:mod:`fitrl.losses.fused`: losses, per-task
+                gradients and PCGrad as one compiled graph, the no-grad target as another; compiled as
+                ``--recurrence``); ``mtsac`` is ``loss.update_path=reference``.
 Optional (``--variants``): ``mtsac_pergroup`` (the previous path: per-task sub-graphs, one
 ``autograd.grad`` per task), ``mtsac_nosplit`` (one forward on the whole batch, PCGrad from the
 stacked per-task vector) and ``mtsac_sum`` (MTSACLoss, plain summed backward, no PCGrad).
@@ -95,10 +98,11 @@ def run(args: argparse.Namespace) -> dict:
             loss = SACLoss(act, q, deactivate_vmap=vmap_off)
         else:
             loss = MTSACLoss(act, q, num_tasks=n_tasks, split_tasks=kind != "mtsac_nosplit",
-                             compile_recurrence=kind == "mtsac" and args.recurrence == "compiled")
+                             compile_recurrence=kind in ("mtsac", "mtsac_fused") and args.recurrence == "compiled")
         loss.make_value_estimator(ValueEstimators.TD0, gamma=0.99)
-        if kind in ("mtsac", "mtsac_eager"):  # exactly what fitrl train runs (fused per-task gradients, Eq. 20, Adam, τ)
-            updater = SACUpdater(loss, pcgrad=True, tau=0.005)
+        if kind in ("mtsac", "mtsac_eager", "mtsac_fused"):  # what fitrl train runs (per-task gradients, Eq. 20, Adam, τ)
+            updater = SACUpdater(loss, pcgrad=True, tau=0.005,
+                                 update_path="fused" if kind == "mtsac_fused" else "reference")
 
             def update() -> float:
                 updater.update(batch)
@@ -136,7 +140,7 @@ def run(args: argparse.Namespace) -> dict:
 
         return step
 
-    kinds = ["sac", "mtsac"] + (["mtsac_eager"] if args.recurrence == "compiled" else []) + (["mtsac_pergroup", "mtsac_nosplit", "mtsac_sum"] if args.variants else [])
+    kinds = ["sac", "mtsac", "mtsac_fused"] + (["mtsac_eager"] if args.recurrence == "compiled" else []) + (["mtsac_pergroup", "mtsac_nosplit", "mtsac_sum"] if args.variants else [])
     steps = {kind: build(kind) for kind in kinds}
     for step in steps.values():  # first calls allocate; not timed
         for _ in range(args.warmup):
@@ -151,6 +155,7 @@ def run(args: argparse.Namespace) -> dict:
         res[kind] = {
             "ms_per_update": round(ms, 2),
             "median_ms": round(1e3 / spread(ab.rates[kind])["median"], 2),
+            "ms_iqr": spread([1e3 / r for r in ab.rates[kind]], digits=2)["iqr"],
             "updates_per_s": round(1e3 / ms, 1),
             "updates_per_s_median": side["median"],
             "updates_per_s_iqr": side["iqr"],
@@ -181,6 +186,8 @@ def run(args: argparse.Namespace) -> dict:
         # updates/s, mtsac over sac, per pair (> 1: MTSAC + PCGrad is faster)
         **ratio,
         "ratios_vs_sac": {k: ab.ratio_stats(k, "sac") for k in kinds if k != "sac"},
+        # updates/s, loss.update_path=fused over reference (both compiled as --recurrence), per pair
+        "ratio_fused_vs_reference": ab.ratio_stats("mtsac_fused", "mtsac"),
     }
 
 
