@@ -104,7 +104,7 @@ def _build(cfg: DictConfig, run_dir: str | Path, state: dict[str, Any] | None, s
     # built on the CPU (the same initial weights on every device), then moved: networks, loss, optimisers
     learner_actor, qvalues = make_networks(cfg, obs_shape, action_dim)
     learner_actor, qvalues = learner_actor.to(device), [q.to(device) for q in qvalues]
-    loss = make_loss(cfg, learner_actor, qvalues, setup.num_tasks)
+    loss = make_loss(cfg, learner_actor, qvalues, setup.num_tasks).to(device)  # + the value estimator's buffers
     updater = make_updater(cfg, loss, seed + 4)
     noise = torch.Generator().manual_seed(seed + 5)
     tau_avg = float(cfg.actor_average.tau)
