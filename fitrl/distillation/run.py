@@ -81,11 +81,22 @@ def dagger_states(student, teacher, meta: dict, episodes_per_task: int, seed: in
     batched in one env and run with :func:`fitrl.episodes.rollout_steps`; every state a slot
     acted on before its episode ended is kept, with its task id.
 
-    Example::
+    Examples:
+        Untrained teacher and student, and a teacher meta written by hand (``load_actor`` reads a real one):
 
-        >>> extra = dagger_states(student, teacher, meta, episodes_per_task=5, seed=100)   # doctest: +SKIP
-        >>> sorted(extra)                                                                  # doctest: +SKIP
-        ['observation', 'task_id', 'teacher_loc', 'teacher_scale']
+        >>> from fitrl.models.saved_actor import build_actor
+        >>> from fitrl.transforms.controller import DEFAULT_K_HAT
+        >>> meta = {"algo": "mtsac", "fit": {"range_mm": [-0.04, 0.04], "n_subtasks": 4},
+        ...         "train_tasks": ["T1", "T2", "T3", "T4"], "eval_tasks": ["T1", "T4"],
+        ...         "task_encoding": True, "num_tasks": 4,
+        ...         "controller": {"mode": "fvfc", "k_hat": DEFAULT_K_HAT.tolist(), "action_map": "residual",
+        ...                        "residual_fraction": 0.2},
+        ...         "env": {"vision": "analytic", "variation": "none", "frames": 3},
+        ...         "obs_shape": [3, 33], "action_dim": 10, "network": {}}
+        >>> teacher, student = build_actor(meta), build_actor(dict(meta, obs_shape=[3, 29]))  # 29 + 4 one-hot
+        >>> extra = dagger_states(student, teacher, meta, episodes_per_task=1, seed=100)
+        >>> sorted(extra), extra["observation"].shape[1:], extra["teacher_loc"].shape[1:]
+        (['observation', 'task_id', 'teacher_loc', 'teacher_scale'], torch.Size([3, 29]), torch.Size([10]))
     """
     tasks = policy_tasks(meta, "train")
     n = len(tasks) * episodes_per_task

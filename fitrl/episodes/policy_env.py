@@ -7,9 +7,23 @@ geometry), the task encoding and the task lists; these functions turn it back in
 :func:`fitrl.episodes.rollout.run_episodes` / :func:`~fitrl.episodes.rollout.evaluate_tasks`.
 
 Examples:
-    >>> actor, meta = load_actor("runs/my-run")                       # doctest: +SKIP
-    >>> env = make_policy_env(meta, num_envs=4, seed=0)               # doctest: +SKIP
-    >>> td = actor_policy(actor, meta)(env.reset())                   # doctest: +SKIP
+    A trained actor comes with ``actor, meta = load_actor("runs/<name>")``; here an untrained one and a
+    meta written by hand (a single-task actor of the four-subtask fit range, three frames):
+
+    >>> from fitrl.models.saved_actor import build_actor
+    >>> from fitrl.transforms.controller import DEFAULT_K_HAT
+    >>> meta = {"algo": "mtsac", "fit": {"range_mm": [-0.04, 0.04], "n_subtasks": 4},
+    ...         "train_tasks": ["T1", "T2", "T3", "T4"], "eval_tasks": ["T1", "T4"], "task_encoding": False,
+    ...         "controller": {"mode": "fvfc", "k_hat": DEFAULT_K_HAT.tolist(), "action_map": "residual",
+    ...                        "residual_fraction": 0.2},
+    ...         "env": {"vision": "analytic", "variation": "none", "frames": 3},
+    ...         "obs_shape": [3, 29], "action_dim": 10, "network": {}}
+    >>> [t.name for t in policy_tasks(meta)]
+    ['T1', 'T4']
+    >>> env = make_policy_env(meta, num_envs=2, seed=0)
+    >>> td = actor_policy(build_actor(meta), meta)(env.reset())
+    >>> td["observation"].shape, td["action"].shape
+    (torch.Size([2, 3, 29]), torch.Size([2, 10]))
 """
 
 from __future__ import annotations
