@@ -16,7 +16,7 @@ Example::
     >>> load_run_config("quick", ["evaluate.vision=photo"])
     Traceback (most recent call last):
     ...
-    fitrl.training.config.ConfigError: evaluate.vision='photo': expected one of analytic, rendered, ground_truth
+    fitrl.training.config.ConfigError: evaluate.vision='photo': expected one of analytic, rendered, ground_truth (from the overrides)
 """
 
 from __future__ import annotations
