@@ -19,7 +19,7 @@ range (quartiles: ``statistics.quantiles(method="inclusive")``, i.e. linear inte
     >>> res.ratio_stats("a", "b")
     {'ratio_median': 2.0, 'ratio_iqr': [2.0, 2.0], 'pairs': 3, 'per_pair': [2.0, 2.0, 2.0]}
 
-Used by ``bench_env.py`` and ``bench_learner.py``; imports nothing but the standard library and
+Used by :mod:`benchmarks.perf.env`, :mod:`benchmarks.perf.learner` and :mod:`benchmarks.perf.ray_collection`; imports nothing but the standard library and
 :mod:`fitrl.common.validate` (benchmarks may import fitrl, fitrl never imports benchmarks).
 """
 
