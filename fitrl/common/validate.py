@@ -20,6 +20,7 @@ Example::
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import typing
 from collections.abc import Mapping
@@ -81,18 +82,21 @@ def ranged(lo: float | None = None, hi: float | None = None, *, open_lo: bool = 
     return dataclasses.field(default=MISSING, metadata={"lo": lo, "hi": hi, "open_lo": open_lo})
 
 
+@functools.lru_cache(maxsize=None)
+def _fields(schema: type) -> dict[str, tuple[Any, dict]]:
+    hints = typing.get_type_hints(schema)
+    return {f.name: (hints[f.name], dict(f.metadata)) for f in dataclasses.fields(schema)}
+
+
 def schema_type(schema: type, key: str) -> tuple[Any, dict] | None:
     """``(type hint, field metadata)`` of the dotted ``key`` in the dataclass ``schema`` (None: no such key)."""
     node: Any = schema
     meta: dict = {}
     for part in key.split("."):
-        if not dataclasses.is_dataclass(node):
+        if not dataclasses.is_dataclass(node) or part not in _fields(node):
             return None
-        fields = {f.name: f for f in dataclasses.fields(node)}
-        if part not in fields:
-            return None
-        node, meta = typing.get_type_hints(node)[part], dict(fields[part].metadata)
-    return node, meta
+        node, meta = _fields(node)[part]
+    return node, dict(meta)
 
 
 def _optional(typ: Any) -> tuple[Any, bool]:
@@ -204,16 +208,14 @@ def apply_checked(cfg: DictConfig, other: Mapping[str, Any], schema: type, *, so
 def check_ranges(cfg: DictConfig, schema: type, error: type[Exception] = ValueError, prefix: str = "") -> None:
     """Every field of ``schema`` declared with :func:`ranged`, checked on ``cfg`` (each item of a list;
     ``None`` is skipped): ``name=value: expected an integer >= 1`` and the like."""
-    hints = typing.get_type_hints(schema)
-    for f in dataclasses.fields(schema):
-        typ, name = hints[f.name], f"{prefix}{f.name}"
-        value = cfg[f.name]
+    for field_name, (typ, meta) in _fields(schema).items():
+        name, value = f"{prefix}{field_name}", cfg[field_name]
         if dataclasses.is_dataclass(typ):
             check_ranges(value, typ, error, prefix=f"{name}.")
             continue
-        if "lo" not in f.metadata or value is None:
+        if "lo" not in meta or value is None:
             continue
-        lo, hi, open_lo = f.metadata["lo"], f.metadata["hi"], f.metadata["open_lo"]
+        lo, hi, open_lo = meta["lo"], meta["hi"], meta["open_lo"]
         inner, _ = _optional(typ)
         is_list = typing.get_origin(inner) in (list, tuple)
         item_type = typing.get_args(inner)[0] if is_list else inner
