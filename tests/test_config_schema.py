@@ -154,3 +154,16 @@ def test_types_at_the_merge_ranges_at_validation():
     cfg = load_config("tiny", ["loss.gamma=1.5"])  # a number: accepted by the schema …
     with pytest.raises(ConfigError, match=r"loss\.gamma=1\.5"):  # … refused by the range check
         validate_config(cfg)
+
+
+@pytest.mark.parametrize("overrides", [["algo=sac"], ["loss.pcgrad=false"], ["tasks=[T1]"]])
+def test_the_fused_update_without_pcgrad_over_tasks_is_refused_before_anything_is_written(overrides, tmp_path,
+                                                                                        capsys):
+    validate_config(load_config("tiny", ["loss.update_path=fused"]))
+    run = tmp_path / "run"
+    capsys.readouterr()
+    assert main(["train", "--config", "tiny", "--run-dir", str(run), "loss.update_path=fused", *overrides]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.search(r"loss\.update_path='fused': it needs PCGrad over more than one task.*"
+                                       r"use loss\.update_path=reference", err[0]), err
+    assert list(tmp_path.iterdir()) == []

@@ -425,6 +425,10 @@ def _check_rules(cfg: DictConfig) -> None:
         raise ConfigError(f"batch per task {bpt} (network.batch_per_task / preset {cfg.network.preset!r}) exceeds "
                           f"buffer.capacity_per_task={cap}: a task buffer could never hold one mini-batch")
     n_tasks = len(tasks) if cfg.algo == "mtsac" else 1
+    if cfg.loss.update_path == "fused" and not (cfg.loss.pcgrad and n_tasks > 1):  # as SACUpdater, before any write
+        raise ConfigError(f"loss.update_path='fused': it needs PCGrad over more than one task (loss.pcgrad=true, "
+                          f"algo=mtsac with 2+ tasks; here loss.pcgrad={cfg.loss.pcgrad}, {n_tasks} training task"
+                          f"{'s' if n_tasks > 1 else ''}); use loss.update_path=reference")
     floor = cfg.selector.floor
     if not 0.0 < floor <= 1.0 / n_tasks:
         raise ConfigError(f"selector.floor={floor!r}: expected a number in (0.0, {1.0 / n_tasks}] (1/n for the "
