@@ -5,8 +5,7 @@ may expand); a file that is not UTF-8, not YAML, expands past that cap or is not
 :class:`ConfigFileError` (a ``ValueError``) naming the file and, where the parser knows it, the
 line. (The schema checks of the values are :func:`fitrl.common.validate.apply_checked`.)
 
-Example::
-
+Examples:
     >>> import tempfile, pathlib
     >>> f = pathlib.Path(tempfile.mkdtemp()) / "bad.yaml"
     >>> _ = f.write_text("a: 1\\nb: [1, 2\\nc: 3\\n")

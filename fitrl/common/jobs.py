@@ -15,8 +15,7 @@ and says so.
 The job list is plain data (names, command lines, dependencies, log paths), so another backend (a Ray
 cluster) can run the same list. Nothing of fitrl is imported here.
 
-Example::
-
+Examples:
     >>> import sys, tempfile, pathlib
     >>> d = pathlib.Path(tempfile.mkdtemp())
     >>> py = [sys.executable, "-c"]

@@ -14,8 +14,7 @@ there in the same process). A child process that a holder starts to write into t
 Commands check the lock before they read anything (:func:`check_free`, read-only: a failed command
 leaves the folder as it was) and take it just before their first write (:func:`hold`).
 
-Example::
-
+Examples:
     >>> import tempfile, pathlib
     >>> d = pathlib.Path(tempfile.mkdtemp())
     >>> with hold(d):

@@ -19,8 +19,7 @@ process may run on (``os.sched_getaffinity``). Package versions come from the in
 Only the standard library and its sibling :mod:`fitrl.common.io` are imported (no torch, nothing else
 of fitrl).
 
-Example::
-
+Examples:
     >>> import json, tempfile, pathlib
     >>> from fitrl.common.provenance import provenance, write_result
     >>> sorted(provenance(["scripts/x.py", "--n", "a b"]))[:4]

@@ -7,8 +7,7 @@ merges a mapping into the schema's config key by key with strict types (``3`` is
 ``5``), so an unknown key, a wrong type or a value outside a ``Literal`` field's choices is one line naming the
 full key and the value; :func:`check_ranges` then checks the ranges declared with :func:`ranged`.
 
-Example::
-
+Examples:
     >>> check_int("trials", 5, lo=1)
     5
     >>> check_int("trials", 0, lo=1)
@@ -162,8 +161,7 @@ def apply_checked(cfg: DictConfig, other: Mapping[str, Any], schema: type, *, so
     key 'a.b' (from SOURCE); see SEE`` or ``a.b=VALUE: expected … (from SOURCE)`` (the range of a
     :func:`ranged` field included). A ``Dict[str, Any]`` field is an open mapping: any key, any value. Returns ``cfg``.
 
-    Example::
-
+    Examples:
         >>> @dataclasses.dataclass
         ... class Schema:
         ...     mode: Literal["a", "b"] = "a"

@@ -129,8 +129,7 @@ def rollout_steps(env, policy: Policy, td: TensorDictBase | None = None, max_ste
     (default: the base env's ``config.episode.max_steps``). ``policy`` and ``env.step`` run under
     ``torch.no_grad()`` and ``exploration``; the caller's code between steps does not.
 
-    Example::
-
+    Examples:
         >>> from fitrl.envs import PegInHoleEnv, Task, VariationConfig
         >>> task = Task("T", 2e-5, max_offset=0.0, max_tilt_deg=0.0)          # +0.02 mm clearance, aligned
         >>> env = PegInHoleEnv([task], num_envs=2, variation=VariationConfig.none(), seed=0)
@@ -179,13 +178,16 @@ def run_episodes(env, policy: Policy, seeds: Sequence[int], task_ids: Sequence[i
     ``[T]`` (NaN after its end). ``env`` must carry :class:`~fitrl.transforms.InsertionPointForce` (the
     maxima: module doc). ``max_steps`` stops every episode early (default: the env's T_max).
 
-    Example::
-
-        >>> env = make_agent_env(tasks, 4, controller=FVFCController())      # doctest: +SKIP
-        >>> recs = run_episodes(env, zero_policy(6), [episode_seed(0, 0, k) for k in range(4)],
-        ...                     [0] * 4, tasks, range(4))                     # doctest: +SKIP
-        >>> [r.success for r in recs]                                        # doctest: +SKIP
-        [True, True, True, True]
+    Examples:
+        >>> from fitrl.envs import Task, VariationConfig
+        >>> from fitrl.transforms.agent_env import make_agent_env
+        >>> from fitrl.transforms.controller import FVFCController
+        >>> tasks = [Task("T", 2e-5, max_offset=0.0, max_tilt_deg=0.0)]           # +0.02 mm clearance, aligned
+        >>> env = make_agent_env(tasks, 2, controller=FVFCController(), variation=VariationConfig.none(), seed=0)
+        >>> seeds = [episode_seed(0, 0, k) for k in range(2)]
+        >>> recs = run_episodes(env, zero_policy(10), seeds, [0, 0], tasks, range(2))   # a = 0: the gains k̂
+        >>> [r.success for r in recs]
+        [True, True]
     """
     n = env.batch_size[0]
     base = getattr(env, "base_env", env)

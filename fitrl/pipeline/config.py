@@ -8,8 +8,7 @@ and the cross-field rules (every training run's config, the fit amounts) are che
 
 :func:`training_runs` lists the training runs a config asks for (MTRL and the enabled baselines).
 
-Example::
-
+Examples:
     >>> cfg = load_run_config("quick", ["seed=3"])
     >>> cfg.name, cfg.seed, cfg.evaluate.vision
     ('quick', 3, 'analytic')
