@@ -1,4 +1,4 @@
-"""benchmarks/_ab.py: interleaved A/B blocks, per-pair ratios, median and inter-quartile range."""
+"""benchmarks/perf/ab.py: interleaved A/B blocks, per-pair ratios, median and inter-quartile range."""
 
 from __future__ import annotations
 
@@ -64,12 +64,17 @@ def test_three_sides_round_robin_and_ratio_spread():
     assert res.side("x")["median"] == pytest.approx(3.0)
 
 
-def test_real_sleep_workloads_ratio_two():
-    """Real clock: B sleeps twice as long per block as A -> per-pair ratio A/B close to 2."""
-    res = ab.interleave({"A": lambda: (time.sleep(0.004), 1.0)[1], "B": lambda: (time.sleep(0.008), 1.0)[1]},
+def test_real_clock_times_each_block_and_drops_the_warmup():
+    """The default clock is the real one: each kept block took at least its sleep (a lower bound that
+    load cannot break; speed ratios on a real clock belong in the benchmarks, not here)."""
+    res = ab.interleave({"A": lambda: (time.sleep(0.004), 1.0)[1], "B": lambda: (time.sleep(0.008), 2.0)[1]},
                         pairs=10, warmup=1)
     assert res.order == ["A", "B"] * 11
-    assert 1.6 < res.ratio_stats("A", "B")["ratio_median"] < 2.2  # oversleeping shrinks the ratio a little
+    assert len(res.seconds["A"]) == len(res.seconds["B"]) == 10  # the warm-up pair is not kept
+    assert min(res.seconds["A"]) >= 0.004 and min(res.seconds["B"]) >= 0.008
+    assert res.units["B"] == [2.0] * 10
+    rates = [(1 / a) / (2 / b) for a, b in zip(res.seconds["A"], res.seconds["B"])]
+    assert res.ratio("A", "B") == pytest.approx(rates)
 
 
 def test_spread_matches_statistics():

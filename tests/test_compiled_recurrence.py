@@ -27,7 +27,9 @@ def test_compiled_recurrence_equals_nn_lstm():
     _close(out, ref)
 
 
-@pytest.mark.parametrize("extractor", ["lstm", "mlp"])
+# the LSTM variant compiles the grouped recurrences (minutes on a cold compile cache): slow tier;
+# test_compiled_recurrence_equals_nn_lstm keeps the compiled LSTM in the fast one
+@pytest.mark.parametrize("extractor", [pytest.param("lstm", marks=pytest.mark.slow), "mlp"])
 def test_compiled_task_gradients_equal_eager(fixed_noise, extractor):  # noqa: F811
     actor, qs = _nets(extractor)
     mt = _mtsac(actor, qs, num_tasks=3, alpha_init=0.3)

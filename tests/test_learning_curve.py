@@ -1,4 +1,4 @@
-"""benchmarks/learning_curve.py: the MTSAC-vs-STRL efficiency measure (paper §4.2, Fig. 7) on synthetic runs."""
+"""benchmarks/reproduce/learning_curve.py: the MTSAC-vs-STRL efficiency measure (paper §4.2, Fig. 7) on synthetic runs."""
 
 from __future__ import annotations
 
@@ -60,6 +60,7 @@ def test_ratio_is_null_when_a_seed_never_improves(tmp_path):
     assert out["mtsac_steps_to_strl_final"] == [10] and out["strl_steps_to_mtsac_final"] == [20, None]
 
 
+@pytest.mark.slow
 def test_a_strl_learning_curve_trains_one_run_per_task(tmp_path, capsys):
     """The script's own training runs (``fitrl train`` subprocesses) work end to end on the tiny config."""
     lc.main(["--config", "tiny", "--seeds", "0", "--strl", "--out", str(tmp_path), "--result", "-",
