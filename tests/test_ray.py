@@ -142,8 +142,10 @@ def test_ray_not_installed_is_a_clear_error(monkeypatch, capsys):
 
 
 def test_unreachable_or_too_small_clusters_fail_before_any_work(tmp_path, monkeypatch, local_ray):
-    t0 = time.perf_counter()
     ray.shutdown()  # joining needs a process without a runtime
+    joins: list = []  # ray.init would retry an unreachable address for minutes: the probe must refuse it first
+    init = ray.init
+    monkeypatch.setattr(ray, "init", lambda *a, **k: (joins.append(k.get("address")), init(*a, **k))[1])
     with pytest.raises(ConnectionError, match=r"collection.ray_address='127.0.0.1:9': no Ray cluster answers at "
                                               r"127.0.0.1:9.*ray start --head --port=9"):
         connect("127.0.0.1:9", 2)
@@ -156,7 +158,7 @@ def test_unreachable_or_too_small_clusters_fail_before_any_work(tmp_path, monkey
     with pytest.raises(ConnectionError, match="127.0.0.1:9"):
         run_train(RAY + ["collection.ray_address=127.0.0.1:9"], config="tiny", run_dir=str(run))
     assert not (run / "buffers").exists() and not (run / "checkpoints").exists()
-    assert time.perf_counter() - t0 < 30  # seconds, where ray.init would retry for minutes
+    assert joins == []  # refused by the probe, before any ray.init
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, object_store_memory=256 * 1024**2)
     with pytest.raises(ValueError, match=r"collection.workers=3: the Ray cluster this process had already joined "
                                          r"has 2 CPUs and 3 workers need 3"):
@@ -205,6 +207,7 @@ def test_two_worker_local_cluster_trains_and_its_buffers_hold_what_was_collected
     assert s["final_eval"] is not None
 
 
+@pytest.mark.slow
 def test_simulated_multi_node_cluster_weight_updates_reach_every_worker(tmp_path, trainers, monkeypatch):
     """A 0-CPU head and two 1-CPU nodes on loopback: one worker per node; after each update round the
     parameters and the warm-up flag on both workers equal the learner's."""
@@ -243,6 +246,7 @@ def test_simulated_multi_node_cluster_weight_updates_reach_every_worker(tmp_path
         cluster.shutdown()
 
 
+@pytest.mark.slow
 def test_a_killed_worker_stops_the_run_clearly_and_it_resumes_with_nothing_lost(tmp_path, trainers, monkeypatch,
                                                                                   local_ray):
     run = tmp_path / "r"
@@ -282,7 +286,9 @@ def test_a_worker_killed_before_a_weight_push_is_named_too(tmp_path, monkeypatch
             killed.update(self.env.collector.info[0])
             os.kill(killed["pid"], signal.SIGKILL)
             time.sleep(1.0)
-            killed["t"] = time.perf_counter()
+            killed["updates"] = 0
+        if killed:
+            killed["updates"] += 1
         update(self, k)
 
     monkeypatch.setattr(Trainer, "update", kill_then_update)
@@ -290,7 +296,7 @@ def test_a_worker_killed_before_a_weight_push_is_named_too(tmp_path, monkeypatch
                                             r"died: .* the run stopped at step 48 before its first checkpoint"):
         run_train(RAY + ["total_steps=96", "checkpoint.interval=0", "eval.trials=0"], config="tiny",
                   run_dir=str(tmp_path / "r"))
-    assert time.perf_counter() - killed["t"] < 20
+    assert killed["updates"] == 1  # named at the first weight push after the kill, not after a time-out
 
 
 # ------------------------------------------------------------------------------ evaluation on Ray
