@@ -36,7 +36,7 @@ def test_make_bench_quick_prints_json_only(tmp_path):
     assert out == json.loads(result.read_text())
     assert out["quick"] is True
     assert {"env", "learner", "ratios", "ratio_spreads", "wall_s", "provenance"} <= set(out)
-    assert out["provenance"]["command"].startswith("python benchmarks/run_all.py --quick")
+    assert out["provenance"]["command"].startswith("python -m benchmarks.perf.run_all --quick")
 
     # the contract keys of the full run, filled (ParallelEnv left out in quick mode: null)
     for n in ("1", "8"):

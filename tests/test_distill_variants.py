@@ -1,4 +1,4 @@
-"""benchmarks/distill_variants.py: bad input refused before any student is made."""
+"""benchmarks/reproduce/distill_variants.py: bad input refused before any student is made."""
 
 import pytest
 

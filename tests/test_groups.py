@@ -1,6 +1,6 @@
 """Issue 14: the batch groups match Table 6, the F_z failure rule, and the reconstructed episode geometry.
 
-Straight aligned descents at 50 µm per step (``benchmarks/calibrate_groups.py``'s measurement: the
+Straight aligned descents at 50 µm per step (``benchmarks/tools/calibrate_groups.py``'s measurement: the
 evaluation's interference force, mean raw F'_z at 1.5–4 mm depth), ideal simulator.
 """
 

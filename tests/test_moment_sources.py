@@ -1,4 +1,4 @@
-"""benchmarks/moment_sources.py: the moment maxima are set at the landing (F_z times a lever of a few mm),
+"""benchmarks/studies/moment_sources.py: the moment maxima are set at the landing (F_z times a lever of a few mm),
 a softer landing lowers them, and bad input is refused with the value."""
 
 import pytest

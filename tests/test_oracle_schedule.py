@@ -1,4 +1,4 @@
-"""benchmarks/oracle_schedule.py: its task selection and bad input refused before any episode runs."""
+"""benchmarks/studies/oracle_schedule.py: its task selection and bad input refused before any episode runs."""
 
 import pytest
 

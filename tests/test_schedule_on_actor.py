@@ -1,4 +1,4 @@
-"""benchmarks/schedule_on_actor.py: the swap replaces only k_F,z, by depth, and bad input is refused."""
+"""benchmarks/studies/schedule_on_actor.py: the swap replaces only k_F,z, by depth, and bad input is refused."""
 
 import pytest
 import torch

@@ -1,4 +1,4 @@
-"""benchmarks/seeds.py: the per-seed summary and bad input refused before any work starts."""
+"""benchmarks/reproduce/seeds.py: the per-seed summary and bad input refused before any work starts."""
 
 import pytest
 
