@@ -23,6 +23,7 @@ def _finite_positive(x) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x) and x > 0
 
 
+@pytest.mark.slow  # every benchmark once, quick: a minute on 2 cores
 @pytest.mark.skipif(shutil.which("make") is None, reason="no make")
 @pytest.mark.skipif(not (ROOT / ".venv" / "bin" / "python").exists(), reason="no .venv (make bench runs it)")
 def test_make_bench_quick_prints_json_only(tmp_path):

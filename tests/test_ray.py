@@ -167,6 +167,7 @@ def test_unreachable_or_too_small_clusters_fail_before_any_work(tmp_path, monkey
 
 
 # ------------------------------------------------------------------------------ training on Ray
+@pytest.mark.slow  # the fast tier trains on Ray in test_a_worker_killed_before_a_weight_push_is_named_too
 def test_two_worker_local_cluster_trains_and_its_buffers_hold_what_was_collected(tmp_path, trainers, monkeypatch):
     if ray.is_initialized():
         ray.shutdown()  # ray_address=null: fitrl starts (and stops) a 2-CPU cluster itself
