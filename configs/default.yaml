@@ -57,7 +57,7 @@ loss:                  # MTSAC, Eqs. 19-21 (docs/method.md §5.3-5.4)
   critic_warmup_updates: 0  # integer >= 0: the first updates train critics and alpha only
   lstm_recurrence: compiled  # compiled (torch.compile of the LSTM recurrences in the PCGrad update: same values to float rounding; eager where compiling fails) | eager; docs/performance.md
   adam_kernel: auto     # auto (PyTorch's fused Adam where the device supports it) | fused | per_parameter (one Adam step per parameter tensor; not bit-equal to fused)
-  update_path: reference  # reference (MTSACLoss.task_gradients, then PCGrad, Adam, SoftUpdate) | fused (the same step as two compiled graphs, fitrl.losses.fused: equal to float rounding; needs PCGrad and fitrl's networks); docs/performance.md
+  update_path: auto   # auto (fused where it applies: PCGrad over 2+ tasks on fitrl's networks; else reference) | reference (MTSACLoss.task_gradients, then PCGrad, Adam, SoftUpdate) | fused (the same step as two graphs, compiled with lstm_recurrence, fitrl.losses.fused: equal to float rounding; refused without PCGrad over 2+ tasks); docs/performance.md
 
 actor_average:         # Polyak average of the actor's weights (fitrl.training.averaging)
   tau: 0.0             # per update, in (0, 1]; 0 = off. On: the average is evaluated, kept as best/final actor

@@ -110,7 +110,7 @@ def test_fused_refused_where_it_does_not_apply():
     loss.make_value_estimator(ValueEstimators.TD0, gamma=0.9)
     with pytest.raises(ValueError, match=r"^loss.update_path='fused': it needs PCGrad"):
         SACUpdater(loss, update_path="fused", pcgrad=False)
-    with pytest.raises(ValueError, match=r"^loss.update_path=.compiled.: expected one of reference, fused$"):
+    with pytest.raises(ValueError, match=r"^loss.update_path=.compiled.: expected one of auto, reference, fused$"):
         SACUpdater(loss, update_path="compiled")
     loss.make_value_estimator(ValueEstimators.TDLambda, gamma=0.9)
     with pytest.raises(ValueError, match=r"^loss.update_path='fused': it needs the TD\(0\) value estimator"):
@@ -124,15 +124,19 @@ def test_compiled_fused_equals_compiled_reference():
     assert fused.fused is not None and fused.fused.compile and not fused.fused.failed
 
 
-@pytest.mark.parametrize("update", ["reference", "fused"])
-def test_the_config_picks_the_update(update):
+@pytest.mark.parametrize("update, path", [("reference", "reference"), ("fused", "fused"), ("auto", "fused")])
+def test_the_config_picks_the_update(update, path):
     from fitrl.training.config import ConfigError, load_config
     from fitrl.training.factory import make_loss, make_networks, make_updater
 
     cfg = load_config("tiny", [f"loss.update_path={update}"])
     actor, qs = make_networks(cfg, (5, 24), 10)
     up = make_updater(cfg, make_loss(cfg, actor, qs, num_tasks=4), seed=0)
-    assert up.update_path == update and (up.fused is not None) is (update == "fused")
+    assert up.update_path == path and (up.fused is not None) is (path == "fused")
+    assert load_config("tiny").loss.update_path == "auto"  # configs/default.yaml
+    cfg = load_config("tiny", [f"loss.update_path={update}", "loss.pcgrad=false"])
+    if update == "auto":  # nothing to fuse without PCGrad: the summed backward, as reference
+        assert make_updater(cfg, make_loss(cfg, actor, qs, num_tasks=4), seed=0).update_path == "reference"
     with pytest.raises(ConfigError, match="loss.update_path"):
         load_config("tiny", ["loss.update_path=fast"])
     cfg = load_config("tiny", ["loss.update_path=fused", "loss.pcgrad=false"])

@@ -90,7 +90,7 @@ ADAM_KERNELS = {"auto": None, "fused": True, "per_parameter": False}
 #: loss.lstm_recurrence -> MTSACLoss(compile_recurrence=...)
 LSTM_RECURRENCES = {"compiled": True, "eager": False}
 #: loss.update_path -> SACUpdater(update_path=...) (= fitrl.training.update.UPDATES): the PCGrad step's implementation
-LOSS_UPDATES = ("reference", "fused")
+LOSS_UPDATES = ("auto", "reference", "fused")
 #: where the learner (networks, loss, optimisers, sampled batches) runs; the env and collection stay on
 #: the CPU (fitrl.training.device). auto: cuda where torch.cuda.is_available(), else cpu. Both devices run
 #: loss.adam_kernel=fused (PyTorch's fused Adam: CPU and CUDA); loss.lstm_recurrence=compiled falls back to

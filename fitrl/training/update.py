@@ -41,7 +41,7 @@ __all__ = ["PCGRAD_SCOPES", "UPDATES", "SACUpdater"]
 
 PCGRAD_SCOPES = ("joint", "per_critic")
 #: ``SACUpdater(update_path=...)`` / ``loss.update_path``: the PCGrad step's implementation (module docstring)
-UPDATES = ("reference", "fused")
+UPDATES = ("auto", "reference", "fused")
 
 
 def _params(td_params) -> list[torch.nn.Parameter]:
@@ -85,7 +85,9 @@ class SACUpdater:
         fused_adam: PyTorch's fused Adam kernel (one kernel over all parameters; the same update rule as
             the per-parameter loop, not equal to the last bit). None: fused where PyTorch supports the
             parameters' device (CPU, CUDA).
-        update_path: ``"reference"`` or ``"fused"`` (module docstring). ``"fused"`` needs PCGrad on (more than
+        update_path: ``"reference"``, ``"fused"`` (module docstring) or ``"auto"`` (fused where it applies:
+            PCGrad over more than one task and a loss :func:`~fitrl.losses.fused.fused_support` accepts; else
+            reference, which is the same arithmetic). ``"fused"`` needs PCGrad on (more than
             one task) and a loss :func:`fitrl.losses.fused.fused_support` accepts, else a one-line
             ``ValueError`` naming ``loss.update_path``; it is compiled when the loss compiles its recurrence
             (``loss.lstm_recurrence: compiled``). A batch that is not balanced and sorted by task runs the
@@ -119,6 +121,8 @@ class SACUpdater:
         self.updates = 0
         self._zero = torch.zeros((), device=device)
         self.update_path = check_choice("loss.update_path", update_path, UPDATES)
+        if self.update_path == "auto":
+            self.update_path = "fused" if self.use_pcgrad and fused_support(loss) is None else "reference"
         self.fused: FusedStep | None = None
         if self.update_path == "fused":
             why = "it needs PCGrad over more than one task" if not self.use_pcgrad else fused_support(loss)
@@ -229,13 +233,15 @@ class SACUpdater:
             y = loss.value_estimator.value_estimate(td, next_value=next_v.unsqueeze(-1)).squeeze(-1).reshape(n, b)
         with record_function("update/pcgrad_order"):
             gen = self.generator
-            order_a = pcgrad_order(n, gen) if train_actor else torch.zeros(n, n - 1, dtype=torch.long)
+            order_a = pcgrad_order(n, gen) if train_actor else torch.zeros(n, n - 1, dtype=torch.long,
+                                                                            device=gen.device)
             orders_q = (pcgrad_order(n, gen),) if self.pcgrad_scope == "joint" else tuple(
                 pcgrad_order(n, gen) for _ in self._critic_slices)
         with record_function("update/losses_gradients_pcgrad"):
             ga, gq, g_alpha, stats, td_error = fs.step(
                 a_w, q_w, loss.log_alpha, alpha, loss.target_entropy, obs.reshape(n, b, *obs.shape[1:]),
-                act.reshape(n, b, -1), y, eps, order_a, orders_q, torch.tensor(float(train_actor)))
+                act.reshape(n, b, -1), y, eps, order_a, orders_q,
+                torch.tensor(float(train_actor), device=obs.device))
         with record_function("update/write_grads"):
             batch.set(keys.priority, td_error.reshape(batch.shape))
             if train_actor:
