@@ -143,3 +143,18 @@ def test_the_config_picks_the_update(update, path):
     with pytest.raises(ValueError, match=r"^loss.update_path='fused': it needs PCGrad over more than one task; "
                                          r"use loss.update_path=reference$"):
         make_updater(cfg, make_loss(cfg, actor, qs, num_tasks=4), seed=0)
+
+
+def test_a_failing_compiler_runs_the_fused_step_eagerly_and_says_so(monkeypatch):
+    def broken(*args, **kwargs):
+        def fail(*a, **k):
+            raise RuntimeError("no C++ compiler")
+        return fail
+
+    monkeypatch.setattr(torch, "compile", broken)
+    ref, fused = _updaters(network_kwargs("tiny"), compile=True)
+    ref.loss.compile_recurrence = False  # the reference side eager as well: no compiler in this test
+    assert fused.fused.compile
+    with pytest.warns(RuntimeWarning, match=r"torch.compile of the fused update failed \(RuntimeError: no C\+\+"):
+        _run_both(ref, fused, [_batch(TASKS, 4, seed=s) for s in range(3)])
+    assert fused.fused.failed
