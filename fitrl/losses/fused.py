@@ -120,7 +120,22 @@ def _tanh_normal(loc: Tensor, scale: Tensor, eps: Tensor) -> tuple[Tensor, Tenso
 
 
 def fused_support(loss: MTSACLoss) -> str | None:
-    """``None`` if :class:`FusedStep` supports ``loss``, else why not (one clause)."""
+    """``None`` if :class:`FusedStep` supports ``loss``, else why not (one clause).
+
+    Examples:
+        >>> from torchrl.objectives import ValueEstimators
+        >>> from fitrl.losses import MTSACLoss
+        >>> from fitrl.models.networks import make_actor, make_qvalue
+        >>> net = dict(lstm_hidden=8, mlp_hidden=(16,))
+        >>> loss = MTSACLoss(make_actor((5, 6), 2, **net), [make_qvalue((5, 6), 2, **net) for _ in range(2)],
+        ...                  num_tasks=3)
+        >>> loss.make_value_estimator(ValueEstimators.TD0, gamma=0.99)
+        >>> fused_support(loss) is None
+        True
+        >>> loss.make_value_estimator(ValueEstimators.TDLambda, gamma=0.99)
+        >>> fused_support(loss)
+        'it needs the TD(0) value estimator without reward averaging'
+    """
     if not can_group(loss):
         return "it needs fitrl's actor and QNet critics (LSTM or mlp extractor; Linear/ReLU/LayerNorm heads)"
     dist_mod = loss._fast_actor[2]
