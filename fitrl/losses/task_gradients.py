@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, NamedTuple
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torch import Tensor
+from torch.profiler import record_function
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import distance_loss
@@ -144,7 +145,8 @@ def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients
     a_keys = _trainable(a_params)
     a_exp = a_params.apply(lambda p: p.expand(n, *p.shape) if p.requires_grad else p.unsqueeze(0))
     with set_exploration_type(ExplorationType.RANDOM):
-        with a_params.to_module(actor, preserve_module_state=False), torch.no_grad():
+        with record_function("update/next_actions"), a_params.to_module(actor, preserve_module_state=False), \
+                torch.no_grad():
             if compiled:  # the compiled recurrence instead of nn.LSTM (mkldnn) for a'
                 next_obs = td_s.get("next").get(loss._fast_actor[1])
                 loc2, scale2 = net.param_extractor(net.head(grouped_encoder(next_obs, net.encoder, True)))
@@ -152,28 +154,30 @@ def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients
             else:
                 dist2 = loss._actor_dist(td_s.get("next"))
             a2, lp2 = compute_rsample_log_prob(dist2)
-        with a_exp.to_module(actor, preserve_module_state=False):
+        with record_function("update/actor_forward"), a_exp.to_module(actor, preserve_module_state=False):
             loc, scale = net.param_extractor(grouped_mlp(grouped_encoder(obs_g, net.encoder, compiled), net.head))
-        dist = dist_mod.distribution_class(loc, scale, **dist_mod.distribution_kwargs)
-        a_pi, lp = compute_rsample_log_prob(dist)  # [n, b, A], [n, b]
+            dist = dist_mod.distribution_class(loc, scale, **dist_mod.distribution_kwargs)
+            a_pi, lp = compute_rsample_log_prob(dist)  # [n, b, A], [n, b]
 
-    if compiled:
-        y = _grouped_target_values(loss, td_s, task_s, a2, lp2).reshape(n, b)
-    else:
-        y = loss._target_values(td_s, task_s, a2, lp2).reshape(n, b)
+    with record_function("update/target"):
+        if compiled:
+            y = _grouped_target_values(loss, td_s, task_s, a2, lp2).reshape(n, b)
+        else:
+            y = loss._target_values(td_s, task_s, a2, lp2).reshape(n, b)
 
     q_params = loss.qvalue_network_params
     q_keys = _trainable(q_params)
     q_exp = q_params.apply(lambda p: p.unsqueeze(1).expand(p.shape[0], n, *p.shape[1:]))
     qnet = loss.qvalue_network.module
-    with q_exp.to_module(loss.qvalue_network, preserve_module_state=False):
-        enc = grouped_encoder(obs_g.unsqueeze(0), qnet.encoder, compiled)  # [2, n, b, H] (MLP extractor: [1, …])
-        enc = enc.expand(nq, *enc.shape[1:])
-        q_data = grouped_mlp(torch.cat([enc, act_g.expand(nq, *act_g.shape)], -1), qnet.head).squeeze(-1)
-    q_det = loss._cached_detached_qvalue_params.apply(lambda p: p.unsqueeze(1))
-    with q_det.to_module(loss.qvalue_network, preserve_module_state=False):
-        q_pi = grouped_mlp(torch.cat([enc.detach(), a_pi.expand(nq, *a_pi.shape)], -1), qnet.head)
-        q_pi = q_pi.squeeze(-1).amin(0)  # [n, b]
+    with record_function("update/critic_forward"):
+        with q_exp.to_module(loss.qvalue_network, preserve_module_state=False):
+            enc = grouped_encoder(obs_g.unsqueeze(0), qnet.encoder, compiled)  # [2, n, b, H] (MLP extractor: [1, …])
+            enc = enc.expand(nq, *enc.shape[1:])
+            q_data = grouped_mlp(torch.cat([enc, act_g.expand(nq, *act_g.shape)], -1), qnet.head).squeeze(-1)
+        q_det = loss._cached_detached_qvalue_params.apply(lambda p: p.unsqueeze(1))
+        with q_det.to_module(loss.qvalue_network, preserve_module_state=False):
+            q_pi = grouped_mlp(torch.cat([enc.detach(), a_pi.expand(nq, *a_pi.shape)], -1), qnet.head)
+            q_pi = q_pi.squeeze(-1).amin(0)  # [n, b]
 
     lq = sum(distance_loss(q_data[k], y, loss_function=loss.loss_function) for k in range(nq)).mean(-1)
     la = (alpha[:, None] * lp - q_pi).mean(-1)
@@ -192,9 +196,10 @@ def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients
     q_in = [q_exp.get(k) for k in q_keys]
     train_alpha = isinstance(log_alpha, torch.nn.Parameter) and lal.requires_grad
     total = la.sum() + lq.sum() + (lal.sum() if train_alpha else 0.0)
-    grads = torch.autograd.grad(total, a_in + q_in + ([log_alpha] if train_alpha else []), allow_unused=True)
-    g_actor = _flat_rows(grads[: len(a_in)], a_in, n)
-    g_q = _flat_rows(grads[len(a_in): len(a_in) + len(q_in)], q_in, n, task_dim=1)
+    with record_function("update/backward"):
+        grads = torch.autograd.grad(total, a_in + q_in + ([log_alpha] if train_alpha else []), allow_unused=True)
+        g_actor = _flat_rows(grads[: len(a_in)], a_in, n)
+        g_q = _flat_rows(grads[len(a_in): len(a_in) + len(q_in)], q_in, n, task_dim=1)
     g_alpha = grads[-1] if train_alpha else torch.zeros_like(log_alpha)
 
     entropy_pt = -lpd.mean(-1)
