@@ -23,10 +23,10 @@ install: $(STAMP)
 
 # Test tiers. make test: the fast tier, to run after every change (every test not marked slow, the doctests
 # included) over two pytest-xdist workers. make test-all: everything, the slow tests, the quick pipeline and
-# the strict docs build included; CI runs it (.ci/run). --dist loadfile keeps each test file on one worker: a
-# module's fixtures (a tiny trained run, a wheel install) are built once, and only one Ray cluster is up at a time.
+# the strict docs build included; CI runs it (.ci/run). --dist loadgroup runs each xdist_group on one worker
+# (tests/conftest.py: a group per test file, one for the files that start Ray clusters or whole pipelines).
 XDIST   ?= 2
-PYTEST  := $(BIN)/python -m pytest -q -n $(XDIST) --dist loadfile --durations=25
+PYTEST  := $(BIN)/python -m pytest -q -n $(XDIST) --dist loadgroup --durations=25
 
 test: $(STAMP)
 	$(PYTEST) -m "not slow"

@@ -21,10 +21,21 @@ import torch  # noqa: E402
 torch.set_num_threads(_THREADS)
 
 
+#: test files that start Ray clusters or several processes of their own (a whole `fitrl run`, `make bench`):
+#: under xdist they share one group, so they run one after the other, never beside each other (two of them at
+#: once on two cores starve Ray's weight-sync store past its time-out)
+SERIAL_FILES = ("test_ray.py", "test_pipeline.py", "test_bench_all.py")
+
+
 @pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     """The quick pipeline (``@pytest.mark.pipeline``, minutes) belongs to the slow tier: ``make test``
-    (``-m "not slow"``) leaves it out, ``make test-all`` runs it. Runs before ``-m`` deselects."""
+    (``-m "not slow"``) leaves it out, ``make test-all`` runs it. Runs before ``-m`` deselects.
+
+    Every test gets an ``xdist_group`` (``make test`` runs ``--dist loadgroup``): its file, so a module's
+    fixtures (a tiny trained run, a wheel install) are built once, or ``serial`` for :data:`SERIAL_FILES`."""
     for item in items:
         if item.get_closest_marker("pipeline") is not None and item.get_closest_marker("slow") is None:
             item.add_marker(pytest.mark.slow)
+        name = item.path.name
+        item.add_marker(pytest.mark.xdist_group("serial" if name in SERIAL_FILES else item.path.stem))
