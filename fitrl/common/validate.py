@@ -62,8 +62,11 @@ def check_number(name: str, value: Any, lo: float | None = None, hi: float | Non
     if ok and hi is not None:
         ok = value <= hi
     if not ok:
-        rng = f"{'(' if open_lo else '['}{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
-        raise error(f"{name}={value!r}: expected a number in {rng}")
+        if lo is None and hi is None:  # any finite number: no range to name
+            rng = ""
+        else:
+            rng = f"in {'(' if open_lo else '['}{lo if lo is not None else '-inf'}, {hi if hi is not None else 'inf'}]"
+        raise error(f"{name}={value!r}: expected a number {rng}".rstrip())
     return float(value)
 
 
