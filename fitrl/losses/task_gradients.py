@@ -185,7 +185,7 @@ def task_gradients(loss: MTSACLoss, tensordict: TensorDictBase) -> TaskGradients
     if loss.target_entropy is not None:
         lal = (-log_alpha[:, None] * (lpd + loss.target_entropy)).mean(-1)
     else:
-        lal = torch.zeros(n, dtype=lp.dtype)
+        lal = torch.zeros(n, dtype=lp.dtype, device=lp.device)
     with torch.no_grad():
         td_error = (q_data - y).abs().amax(0).reshape(-1)
         if perm is not None:
