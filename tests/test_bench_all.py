@@ -31,7 +31,7 @@ def test_make_bench_quick_prints_json_only(tmp_path):
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     r = subprocess.run(["make", "--no-print-directory", "-o", ".venv/.installed", "bench",
                         f"BENCH_ARGS=--quick --result {result}"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=300, env=env, check=False)
+                       cwd=ROOT, capture_output=True, text=True, timeout=1500, env=env, check=False)  # a hang guard: a fresh clone compiles every graph (no Inductor cache)
     assert r.returncode == 0, r.stderr[-3000:]
     out = json.loads(r.stdout)  # the whole of stdout: no make echo, no progress lines
     assert out == json.loads(result.read_text())
