@@ -25,13 +25,13 @@ from pathlib import Path
 from typing import Any, Literal, Optional, Sequence
 
 from omegaconf import MISSING, DictConfig, OmegaConf
-from omegaconf.errors import OmegaConfBaseException
 
 from fitrl.common.config_io import load_yaml
 from fitrl.common.validate import Number, apply_checked, check_ranges, missing_keys, ranged
 from fitrl.envs.config import check_fit_amount
 from fitrl.envs.variation import FACTORS
-from fitrl.training.config import VISION_KINDS, ConfigError, config_dir, load_config, validate_config
+from fitrl.training.config import (VISION_KINDS, ConfigError, config_dir, load_config, parse_overrides,
+                                   validate_config)
 
 __all__ = ["RUN_CONTROL_KEYS", "RunConfig", "load_run_config", "load_saved_run_config", "mtrl_budget",
            "training_runs", "validate_run_config"]
@@ -144,16 +144,6 @@ def _run_config_file(name: str) -> Path:
     return f
 
 
-def _dotlist(overrides: Sequence[str]) -> DictConfig:
-    bad = [o for o in overrides if "=" not in o]
-    if bad:
-        raise ConfigError(f"overrides must be key=value, got {bad}")
-    try:
-        return OmegaConf.from_dotlist(list(overrides))
-    except OmegaConfBaseException as e:
-        raise ConfigError(f"cannot parse overrides {list(overrides)}: {str(e).splitlines()[0]}") from None
-
-
 def load_run_config(name: str = "default", overrides: Sequence[str] = ()) -> DictConfig:
     """``configs/run/default.yaml``, then ``configs/run/<name>.yaml`` (or a ``.yaml`` path), then
     ``key=value`` overrides, each checked by the :class:`RunConfig` schema as it is merged."""
@@ -162,7 +152,7 @@ def load_run_config(name: str = "default", overrides: Sequence[str] = ()) -> Dic
     if name != "default":
         f = _run_config_file(name)
         cfg = _apply(cfg, load_yaml(f, error=ConfigError), f"config {f}")
-    return _complete(_apply(cfg, _dotlist(overrides), "the overrides"), "the run config")
+    return _complete(_apply(cfg, parse_overrides(overrides), "the overrides"), "the run config")
 
 
 def load_saved_run_config(path: str | Path) -> DictConfig:

@@ -299,7 +299,8 @@ def _typed(cfg: DictConfig | dict, what: str = "the given config") -> DictConfig
     return out
 
 
-def _dotlist(overrides: Sequence[str]) -> DictConfig:
+def parse_overrides(overrides: Sequence[str]) -> DictConfig:
+    """``key=value`` strings as a DictConfig; anything else is a one-line :class:`ConfigError`."""
     bad = [o for o in overrides if "=" not in o]
     if bad:
         raise ConfigError(f"overrides must be key=value, got {bad}")
@@ -311,7 +312,7 @@ def _dotlist(overrides: Sequence[str]) -> DictConfig:
 
 def merge_overrides(cfg: DictConfig, overrides: Sequence[str]) -> DictConfig:
     """``key=value`` strings (OmegaConf dotlist) merged over a copy of ``cfg``, checked by the schema."""
-    return _apply(_typed(cfg), _dotlist(overrides), "the overrides")
+    return _apply(_typed(cfg), parse_overrides(overrides), "the overrides")
 
 
 def load_config(name: str | None = None, overrides: Sequence[str] = ()) -> DictConfig:
@@ -322,14 +323,14 @@ def load_config(name: str | None = None, overrides: Sequence[str] = ()) -> DictC
     if name and name != "default":
         f = _config_file(name)
         _apply(cfg, load_yaml(f, error=ConfigError), f"config {f.name}")  # bad YAML: one line naming the file
-    return _apply(cfg, _dotlist(overrides), "the overrides")
+    return _apply(cfg, parse_overrides(overrides), "the overrides")
 
 
 def load_saved_config(path: str | os.PathLike, overrides: Sequence[str] = ()) -> DictConfig:
     """A run folder's ``config.yaml`` merged over ``default.yaml`` (checked by the schema), then overrides."""
     cfg = load_config(None, [])
     _apply(cfg, OmegaConf.load(path), str(path))
-    return _apply(cfg, _dotlist(overrides), "the overrides")
+    return _apply(cfg, parse_overrides(overrides), "the overrides")
 
 
 def to_container(cfg: DictConfig) -> dict:
