@@ -141,10 +141,10 @@ def test_the_check_reads_the_mean_filtered_wrench():
 
 
 # ---- episode geometry (docs/episode_geometry.md) ------------------------------------------------
-@pytest.mark.parametrize("cell, min_steps, t2_most", [("realistic", 80, 86), ("realistic-v0", 76, 81)])
+@pytest.mark.parametrize("cell, min_steps, t2_most", [("realistic", 73, 79), ("realistic-v0", 76, 81)])
 def test_aligned_descents_take_the_cells_number_of_steps(cell, min_steps, t2_most):
-    """The calibrated cell's travel (0.94 + 3.05 mm) is 80 steps at 50 µm; T2's interference compresses the cup
-    for 5 more (85: above FVFC-MTRL-PD's T2 mean of 81.0, which v0's 3.8 mm travel allowed)."""
+    """The calibrated cell's travel (0.94 + 2.70 mm) is 73 steps at 50 µm; T2's interference compresses the cup
+    for 5 more (78 measured: FVFC-MTRL-PD's T2 mean of 81.0 is reachable, as in v0's 3.8 mm travel)."""
     config = cell_sim_config(cell)
     ep = config.episode
     assert ep.min_steps() == min_steps and ep.min_steps() <= ep.max_steps

@@ -50,7 +50,8 @@ def test_the_mdrl_action_maps_into_fbccs_gain_box():
     assert torch.equal(k[0], k_hat)
     torch.testing.assert_close(k, expected)
     assert bool(((k >= FBCC_LOW) & (k <= FBCC_HIGH)).all())
-    assert bool((k[1] == FBCC_HIGH).any()) and bool((k[1] < FBCC_HIGH).any())  # some ±1 clip, some do not
+    clipped = (k[1] == FBCC_HIGH) | (k[2] == FBCC_LOW)
+    assert bool(clipped.any()) and not bool(clipped.all())  # some ±1 clip, some do not
     td = env.reset()
     assert torch.equal(td["controller", "gains"], state_gains(k_hat).expand(3, 10))
     td["action"] = a

@@ -12,28 +12,30 @@ T3 = 2
 
 
 def test_fvfc_cp_moment_peaks_at_the_landing():
-    """Measured (8 episodes, seed 1), calibrated cell: median peak 0.12 mm deep, F_z 0.40 N, lever 5.0 mm (the peg
-    enters through the chamfer); in realistic-v0 (0.2 mm start gap) 0.04-0.06 mm, 1.7-3.0 N on the top face."""
+    """Measured (8 episodes, seed 1), calibrated cell: median peak 0.05 mm deep, F_z 3.2 N, lever 3.5 mm: the peg
+    lands on the top face (the cell's 0.135 mm hand-eye error reaches past the chamfer) and the moment peaks there;
+    in realistic-v0 (0.2 mm start gap) 0.04-0.06 mm, 1.7-3.0 N."""
     p = ms.peak_row(ms.constant_env("constant", ms.DEFAULT_K_HAT, VariationConfig.realistic(), 1), ms.zero_for,
                     TASKS, T3, 8, 1, "fvfc-cp")
     assert p["success"] >= 0.75
-    assert p["peak_depth_mm_p10_50_90"][1] < 0.2  # on the chamfer, not inside the hole
-    assert 0.2 < p["peak_fz_n_median"] < 1.0  # a chamfer entry, not a press on the top face
-    assert 2.5 < p["lever_mm_median"] < 6.0
+    assert p["peak_depth_mm_p10_50_90"][1] < 0.2  # at the mouth, not inside the hole
+    assert 1.5 < p["peak_fz_n_median"] < 5.0  # a press on the top face, below the 5 N limit
+    assert 2.0 < p["lever_mm_median"] < 6.0
 
 
-def test_in_the_calibrated_cell_a_softer_landing_leaves_the_moment_maxima():
-    """k_F,z 1.7e-5 until 0.9 mm against k̂'s 2.8e-6 on T3: 0.00178 vs 0.00174 N·m, F_z 0.406 vs 0.401 N (8 episodes,
-    seed 1). The calibrated start gap lets vision align the peg before the hole, so there is no landing on the top
-    face to soften; in realistic-v0 the same soft landing cut the moments by 16-26 % (moment_sources.json)."""
+def test_in_the_calibrated_cell_a_softer_landing_lowers_the_moment_maxima():
+    """k_F,z 1.7e-5 until 0.9 mm against k̂'s 8.2e-6 on T3 (8 episodes, seed 1): moments 0.0023 vs 0.0037 N·m (−38 %),
+    F_z 0.79 vs 1.38 N; success 7 and 8 of 8. The landings on the top face are what a soft landing softens (in the
+    first calibrated cell, with no such landings, it left the maxima within 3 %; in realistic-v0 it cut the moments
+    by 16-26 %, moment_sources.json)."""
     var = VariationConfig.realistic()
     stiff = ms.cell_rows(ms.constant_env("constant", ms.DEFAULT_K_HAT, var, 1), ms.zero_for, TASKS[T3:T3 + 1], 8,
                          1, "fvfc-cp")
     soft = ms.cell_rows(ms.constant_env("fvfc", ms.DEFAULT_K_HAT, var, 1, 1.0), ms.landing_policy(1.0, 1.7e-5, 0.9),
                         TASKS[T3:T3 + 1], 8, 1, "landing")
     assert soft["per_task"]["T3"]["success"] >= 0.75 and stiff["per_task"]["T3"]["success"] >= 0.75
-    assert abs(soft["forces"]["moment_nm"] / stiff["forces"]["moment_nm"] - 1) < 0.1
-    assert abs(soft["forces"]["axial_n"] / stiff["forces"]["axial_n"] - 1) < 0.1
+    assert soft["forces"]["moment_nm"] < 0.8 * stiff["forces"]["moment_nm"]
+    assert soft["forces"]["axial_n"] < 0.8 * stiff["forces"]["axial_n"]
 
 
 @pytest.mark.parametrize("argv, message", [

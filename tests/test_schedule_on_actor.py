@@ -14,12 +14,11 @@ def test_only_k_fz_is_replaced_soft_above_and_stiff_below_the_switch():
         td.set("action", torch.full((3, 10), 0.25))
         return td
     td = TensorDict({("robot", "depth_est"): torch.tensor([[0.2e-3], [0.89e-3], [1.5e-3]])}, batch_size=[3])
-    # the top of the 0.4 residual range around k̂ (a = +1) above the switch, k_F,z = 0 below it
+    # the top of the 0.4 residual range around k̂ (a = +1) above the switch, its stiff end (a = -1) below it
     half = 0.4 * 0.5 * float(GAIN_HIGH[2] - GAIN_LOW[2])
     top = float(DEFAULT_K_HAT[2]) + half
     a = swap.with_kfz_schedule(actor, 0.9, 0.4, entry=top)(td)["action"]
-    zero = -float(DEFAULT_K_HAT[2]) / half
-    assert torch.allclose(a[:, swap.KFZ], torch.tensor([1.0, 1.0, zero]), atol=1e-5)
+    assert torch.allclose(a[:, swap.KFZ], torch.tensor([1.0, 1.0, -1.0]), atol=1e-5)
     others = [i for i in range(10) if i != swap.KFZ]
     assert torch.all(a[:, others] == 0.25)
 

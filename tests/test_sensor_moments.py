@@ -20,9 +20,10 @@ def test_moments_at_the_sensor_are_the_lever_times_the_lateral_force():
     ms_x, ms_y, ms_z = row["sensor_max_moment_nm"]
     mp_x, mp_y, mp_z = row["max_moment_nm"]
     lever_mm = SimConfig().cup.sensor_lever * 1e3
-    # M_S = M_P + r_SP x F: |M_S,y| / |F_x| and |M_S,x| / |F_y| near the sensor's height (maxima of one episode
-    # need not fall on one step, hence the band), the O_P ratios a few mm
+    # M_S = M_P + r_SP x F, so per axis max|M_S| lies within lever * max|F| -+ max|M_P| (the maxima of one episode
+    # need not fall on one step), and the lever dominates: the ratio at the sensor is near its height
     for m_s, m_p, f in ((ms_y, mp_y, fx), (ms_x, mp_x, fy)):
-        assert 0.6 * lever_mm < 1e3 * m_s / f < 1.1 * lever_mm, row
-        assert 1e3 * m_p / f < 0.3 * lever_mm, row
+        s_ratio, p_ratio = 1e3 * m_s / f, 1e3 * m_p / f
+        assert lever_mm - p_ratio - 1e-3 <= s_ratio <= lever_mm + p_ratio + 1e-3, row
+        assert 0.6 * lever_mm < s_ratio < 1.6 * lever_mm, row
     assert ms_z == mp_z  # the transport along z leaves M_z as it is

@@ -353,7 +353,7 @@ def test_gain_profile_benchmark_reads_a_run(tiny_run, monkeypatch):
     lo, hi = float(GAIN_LOW[kz]), float(GAIN_HIGH[kz])
     half = r * 0.5 * (hi - lo)
     k_lo, k_hi = max(lo, k_hat - half), min(hi, k_hat + half)
-    assert (k_lo, k_hi) == pytest.approx((0.0, 8.787e-6), rel=1e-3)  # the range configs/default.yaml documents
+    assert (k_lo, k_hi) == pytest.approx((2.217e-6, 1.4217e-5), rel=1e-3)  # the range configs/default.yaml documents
     got: dict[tuple, list[float]] = {}
     for v in res["outcomes"].values():
         assert v["by_depth"]

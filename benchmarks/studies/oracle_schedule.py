@@ -76,11 +76,13 @@ def action_for(k_fz: float, fraction: float) -> float:
     return float(np.clip(a, -1.0, 1.0))
 
 
-def with_kfz_schedule(policy: Callable, fraction: float, entry: float, inside: float, switch_mm: float,
+def with_kfz_schedule(policy: Callable, fraction: float, entry: float, inside: float | None, switch_mm: float,
                       depth_key=DEPTH_KEYS["true"]) -> Callable:
     """``policy`` with its k_F,z action replaced: ``entry`` while ``td[depth_key]`` is less than
-    ``switch_mm`` deep, ``inside`` below it (Eq. 14's residual map with ``fraction``); its other actions kept."""
-    a_entry, a_inside = action_for(entry, fraction), action_for(inside, fraction)
+    ``switch_mm`` deep, ``inside`` below it (Eq. 14's residual map with ``fraction``; ``None``: the range's stiff
+    end, a = −1); its other actions kept."""
+    a_entry = action_for(entry, fraction)
+    a_inside = -1.0 if inside is None else action_for(inside, fraction)
 
     def scheduled(td):
         td = policy(td)

@@ -45,9 +45,10 @@ TASKS = "subtasks,G6,G7"
 
 
 def with_kfz_schedule(policy: Callable, switch_mm: float, fraction: float, entry: float = 1.2e-5,
-                      inside: float = 0.0) -> Callable:
+                      inside: float | None = None) -> Callable:
     """``policy`` with its k_F,z action replaced: ``entry`` while the robot's depth estimate is less than
-    ``switch_mm`` deep, ``inside`` below it (``oracle_schedule.with_kfz_schedule`` on the observed depth)."""
+    ``switch_mm`` deep, ``inside`` below it (default: the residual range's stiff end, a = −1; k_F,z = 0 around the
+    k̂ the committed results used) (``oracle_schedule.with_kfz_schedule`` on the observed depth)."""
     return oracle_schedule.with_kfz_schedule(policy, fraction, entry, inside, switch_mm, DEPTH_KEYS["observed"])
 
 

@@ -38,6 +38,7 @@ import argparse
 import json
 import math
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -49,6 +50,7 @@ from fitrl.common.provenance import write_and_print
 from fitrl.envs.cells import CELL_PARAMETERS, PARAMETER_NAMES, cell_file, check_cell_values, sim_config_for, variation_for
 from fitrl.envs.tasks import FitRange, decompose_fit_range
 from fitrl.evaluation.evaluate import evaluate_method
+from fitrl.transforms.controller import DEFAULT_K_HAT
 from benchmarks import RESULTS
 
 #: The paper's FVFC-CP rows: Table 3 (reward / success per subtask), Table 4 (T2) and Table 5 (T4).
@@ -66,10 +68,15 @@ TOLERANCE = {"success": 0.08, "steps": 5.0, "ratio": 1.35, "reward": 3.0}
 AXES = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
 
 
-def measure(values: dict, trials: int, seed: int, max_envs: int = 200) -> dict:
-    """FVFC-CP (k̂) on T1–T4 in the cell ``values``: the target numbers (moments at O_S) and failure counts."""
+def measure(values: dict, trials: int, seed: int, max_envs: int = 200,
+            variation_extra: dict | None = None) -> dict:
+    """FVFC-CP (k̂) on T1–T4 in the cell ``values``: the target numbers (moments at O_S) and failure counts.
+
+    ``variation_extra``: :class:`~fitrl.envs.variation.VariationConfig` fields set over the cell's (a factor the
+    cell does not fit, e.g. ``{"camera_dropout": 0.5}``; ``benchmarks/studies/failure_probe.py``)."""
     tasks = decompose_fit_range(FitRange())
-    cells, _ = evaluate_method("fvfc-cp", tasks, trials, seed, variation_for(values), config=sim_config_for(values),
+    variation = replace(variation_for(values), **dict(variation_extra or {}))
+    cells, _ = evaluate_method("fvfc-cp", tasks, trials, seed, variation, config=sim_config_for(values),
                                max_envs=max_envs)
     rows = {c.task: c.row() for c in cells}
     out = {"success": {t: r["success_rate"] for t, r in rows.items()},
@@ -242,6 +249,7 @@ def main(argv: list[str] | None = None) -> dict:
         "parameters": [{"name": q.name, "lo": q.lo, "hi": q.hi, "v0": q.v0, "unit": q.unit, "source": q.source,
                         "fitted": best[q.name]} for q in CELL_PARAMETERS],
         "targets": PAPER_FVFC_CP, "tolerance": TOLERANCE, "k_hat": "DEFAULT_K_HAT (held)",
+        "k_hat_values": [float(f"{g:.7g}") for g in DEFAULT_K_HAT.tolist()],
         "budget": {"start": json.loads(a.start) if a.start else None, "design": a.design, "rounds": a.rounds,
                    "radius": a.radius, "trials": a.trials,
                    "final_trials": a.final_trials, "evaluated": len(evaluated), "seed": a.seed},

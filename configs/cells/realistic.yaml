@@ -1,32 +1,42 @@
 # the calibrated cell (fitrl.envs.cells): written by benchmarks/tools/calibrate_cell.py
 values:
   start_gap_mm: 0.9422
-  success_depth_mm: 3.049
-  hand_eye_mm: 0.0601
+  success_depth_mm: 2.699
+  hand_eye_mm: 0.135
   hand_eye_deg: 0.25
-  friction_mean: 0.2201
+  friction_mean: 0.1576
   cup_stiffness_scale: 0.6309
-  sensor_lever_mm: 53.18
+  sensor_lever_mm: 34.43
 fit:
   script: python -m benchmarks.tools.calibrate_cell --write-cell
   result: benchmarks/results/calibrate_cell.json
-  objective_final: 5.4263
+  objective_final: 3.275
   start:
   - start_gap_mm: 0.9422
     success_depth_mm: 3.049
     hand_eye_mm: 0.0601
-    hand_eye_deg: 0.2072
+    hand_eye_deg: 0.25
     friction_mean: 0.2201
     cup_stiffness_scale: 0.6309
-    sensor_lever_mm: 71.93
-  - start_gap_mm: 0.5
-    success_depth_mm: 3.3
-    cup_stiffness_scale: 2.0
-    sensor_lever_mm: 52
+    sensor_lever_mm: 53.18
+  - start_gap_mm: 0.9422
+    success_depth_mm: 3.049
+    hand_eye_mm: 0.1
+    hand_eye_deg: 0.25
+    friction_mean: 0.2201
+    cup_stiffness_scale: 0.6309
+    sensor_lever_mm: 53.18
+  - start_gap_mm: 0.9422
+    success_depth_mm: 3.049
+    hand_eye_mm: 0.14
+    hand_eye_deg: 0.25
+    friction_mean: 0.2201
+    cup_stiffness_scale: 0.6309
+    sensor_lever_mm: 53.18
   design: 0
   rounds: 3
   radius: 0.125
-  trials: 16
-  final_trials: 50
+  trials: 50
+  final_trials: 100
   evaluated: 42
   seed: 0

@@ -2,15 +2,15 @@
 # Re-tune: python -m benchmarks.tools.gain_search --method fbcc --write-gains (see its docstring).
 method: fbcc
 gains:
-  k_Fx: 5.633892429140416e-05
-  k_Fy: 1.3277660308153573e-05
-  k_Fz: 4.6420693238697205e-06
-  k_Mx: 0.027141809875891786
-  k_My: 0.023931040918911548
-  k_Mz: 0.010574955865626718
-  k_Cx: 0.05530869543717453
-  k_Cy: 0.0563778792548495
-  d_ins: 0.0007585464036045099
+  k_Fx: 3.4384897685685424e-05
+  k_Fy: 2.476001794042903e-05
+  k_Fz: 4.906302361950782e-06
+  k_Mx: 0.012161340692685756
+  k_My: -0.012738782905029184
+  k_Mz: 0.014761590491463236
+  k_Cx: 0.022224872523948114
+  k_Cy: 0.02552288966763585
+  d_ins: 0.000800182483078312
 search:
   evaluated_sets: 96
   random_sets: 64
@@ -25,7 +25,7 @@ search:
   seed: 0
   final_per_task:
     T1: 0.98
-    T2: 0.98
-    T3: 1.0
-    T4: 0.92
+    T2: 0.96
+    T3: 0.98
+    T4: 0.96
   result: benchmarks/results/gain_search_fbcc_realistic.json
