@@ -1,15 +1,16 @@
 """Which factor the calibration does not fit could make the paper's constant controller fail? (issue #31)
 
-The calibrated cell (``benchmarks/tools/calibrate_cell.py``) meets FVFC-CP's forces, moments and steps but not
-its success: k̂ succeeds on 88–100 % of T1–T4 where the paper's FVFC-CP reached 52–68 %, and its only failures
-are T1 timeouts. This study moves one factor at a time that the fit holds — vision noise and dropout, the
-command latency, the robot's tracking and offset, the grasp's offset and tilt, the peg's form error, and the
-fitted hand-eye error in steps to its bound — to a stressed level, and one probe with every stressed level at once,
-and reports for FVFC-CP (k̂) on T1–T4 on common episode seeds: success and failure causes per subtask, the
-T2/T4 maxima of the successful episodes against the paper's, and the calibration objective. A factor that
-cuts success towards the paper's while leaving the maxima of the successful episodes near the paper's is a
-candidate free parameter for the calibration (with a sourced bound); one that cuts success only by raising
-every maximum is not (docs/simulator.md, "Cell calibration").
+The cell's first fit (``benchmarks/tools/calibrate_cell.py`` on 16 episodes per candidate) met FVFC-CP's forces,
+moments and steps but not its success: k̂ succeeded on 88–100 % of T1–T4 where the paper's FVFC-CP reached
+52–68 %, its only failures T1 timeouts. This study moves one factor at a time that the fit holds — vision noise and
+dropout, the command latency, the robot's tracking and offset, the grasp's offset and tilt, the peg's form
+error, and the fitted hand-eye error in steps to its bound — to a stressed level, and one probe with every
+stressed level at once, and reports for FVFC-CP (k̂) on T1–T4 in the current ``realistic`` cell (its values are
+recorded) on common episode seeds: success and failure causes per subtask, the T2/T4 maxima of the successful
+episodes against the paper's, and the calibration objective. A factor that cuts success towards the paper's
+while leaving the maxima of the successful episodes near the paper's is a candidate free parameter for the
+calibration (with a sourced bound); one that cuts success only by raising every maximum is not
+(docs/simulator.md, "Cell calibration").
 
 The stressed levels are probes, not sourced bounds.
 
