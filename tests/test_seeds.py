@@ -146,3 +146,22 @@ def test_the_final_actor_gets_files_of_its_own(tmp_path, monkeypatch, which, tag
     assert distill[distill.index("--out") + 1].endswith(f"seed3/student-buffer{tag}")
     assert str(by_name[f"eval{tag}-3"].argv[-1]).endswith(f"eval{tag}-3.json")
     assert by_name[f"eval-student{tag}-3"].deps == (f"distill{tag}-3",)
+
+
+def test_every_training_is_planned_before_any_evaluation(tmp_path, monkeypatch):
+    """The runner starts the first ready job in list order, so the trainings (the longest jobs, each the head of
+    its seed's chain) come first: a third seed's training does not wait behind the first two seeds' evaluations."""
+    planned = []
+
+    def plan_only(jobs, **kw):
+        planned.extend(jobs)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(seeds, "run_jobs", plan_only)
+    with pytest.raises(SystemExit):
+        seeds.main(["--config", "tiny", "--seeds", "3", "--distill", "--dr", "--runs-dir", str(tmp_path / "runs"),
+                    "--result", "-"])
+    names = [j.name for j in planned]
+    trains = [n for n in names if n.startswith("train-")]
+    assert sorted(trains) == ["train-0", "train-1", "train-2", "train-dr-0", "train-dr-1", "train-dr-2"]
+    assert names[:len(trains)] == trains and len(names) > len(trains)

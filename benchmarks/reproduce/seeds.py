@@ -309,6 +309,9 @@ def main(argv: list[str] | None = None) -> int:
         dep = (distill_first,) if any(j.name == distill_first for j in jobs) else ()
         for m in CONSTANT_BASELINES:
             add_eval(f"eval-{m}", first, m, "best", root / f"eval-{m}.json", dep, args.groups)
+    # the trainings first (the longest jobs, each at the head of its seed's chain): a later seed's training no
+    # longer waits behind the earlier seeds' evaluations and distillations
+    jobs.sort(key=lambda j: not j.name.startswith("train-"))
     root.mkdir(parents=True, exist_ok=True)
     with open_launcher(args.backend, args.ray_address, backend_name="--backend",
                        address_name="--ray-address") as launcher:  # None: local subprocesses
