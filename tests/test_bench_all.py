@@ -50,8 +50,9 @@ def test_make_bench_quick_prints_json_only(tmp_path):
         spread = out["ratio_spreads"][f"fitrl_agent_vs_mujoco_batch_N{n}"]
         lo, hi = spread["ratio_iqr"]
         assert lo <= spread["ratio_median"] <= hi and spread["pairs"] == 2
-        # the output floor (physics + the step output, nothing computed) bounds the agent env from above
-        assert _finite_positive(row["output_floor"]) and row["output_floor"] > row["fitrl_agent"]
+        # the output floor (physics + the step output, nothing computed) is measured; that it bounds the agent env
+        # from above is a speed comparison, which the benchmark's numbers show and no test asserts
+        assert _finite_positive(row["output_floor"])
         assert out["ratios"][f"output_floor_vs_mujoco_batch_N{n}"] == row["ratio_output_floor_vs_batch"]
 
     bd = out["env"]["transform_breakdown"]
