@@ -96,8 +96,10 @@ def test_fitrl_evaluate_runs_the_named_cell(capsys, monkeypatch):
         assert main(["evaluate", "--method", "fvfc-cp", "--tasks", "T4", "--trials", "2", "--json", "--cell", cell]) == 0
         steps[cell] = json.loads(capsys.readouterr().out)["rows"][0]["mean_steps"]
     assert built == [("var", "realistic"), ("sim", "realistic"), ("var", "realistic-v0"), ("sim", "realistic-v0")]
-    # no episode is faster than the cell's travel at 50 µm a step: 3.99 mm (80 steps) calibrated, 3.8 mm (76) v0
-    assert steps["realistic"] >= 80 and steps["realistic-v0"] >= 76, steps
+    # no episode is faster than the cell's own travel at 50 µm a step (73 steps calibrated, 76 in v0), so the
+    # episodes ran in the named cell
+    assert all(steps[c] >= cell_sim_config(c).episode.min_steps() for c in steps), steps
+    assert cell_sim_config("realistic").episode.min_steps() != cell_sim_config("realistic-v0").episode.min_steps()
     with pytest.raises(SystemExit) as e:
         main(["evaluate", "--method", "fvfc-cp", "--cell", "ideal"])
     assert e.value.code == 2 and "realistic-v0" in capsys.readouterr().err

@@ -60,13 +60,13 @@ def main(argv: list[str] | None = None) -> dict:
     p.add_argument("--trials", type=int, default=25, help="episodes per subtask and probe (common seeds)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--probes", default=",".join(DEFAULT_PROBES),
-                   help=f"comma-separated, of {', '.join([*PROBES, 'all_stressed'])}")
+                   help=f"comma-separated, of {', '.join(DEFAULT_PROBES)}")
     p.add_argument("--result", default=str(RESULT), help="result JSON ('-': print only)")
     a = p.parse_args(argv)
     names = [n for n in a.probes.split(",") if n]
-    unknown = [n for n in names if n not in PROBES and n != "all_stressed"]
+    unknown = [n for n in names if n not in DEFAULT_PROBES]
     if unknown or a.trials < 1:
-        p.error(f"--probes: unknown {unknown}; allowed {', '.join([*PROBES, 'all_stressed'])}" if unknown
+        p.error(f"--probes: unknown {unknown}; allowed {', '.join(DEFAULT_PROBES)}" if unknown
                 else f"--trials={a.trials}: expected >= 1")
     torch.set_num_threads(1)
     t0 = time.time()
