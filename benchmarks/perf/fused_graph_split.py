@@ -11,12 +11,24 @@ For ``loss.update_path: fused`` (:class:`fitrl.losses.fused.FusedStep`, compiled
   graph (the other one);
 * counts in each module's ``call``: extern matmul calls (``extern_kernels.bmm/mm/addmm/baddbmm``), calls
   of Inductor's generated C++ kernels, and how many of those kernels write a ``bool`` buffer;
-* times the module's ``call`` on its own random inputs of the same shapes (the module's ``get_args``)
-  in four modes, interleaved in ``--blocks`` rounds of ``--calls`` calls, by **thread CPU time**
-  (``time.thread_time``: on a shared machine it counts this thread's own cycles, not the waits):
+* records the inputs one real update passes to each module's ``call`` (copies with their strides) and
+  the wall time the module's ``call`` takes inside ``--calls`` real updates (``in_update_ms``);
+* times the module's ``call`` on those recorded inputs (``--inputs random``: the module's own
+  ``get_args``, random values of the same shapes, as this script did first) in four modes, interleaved in ``--blocks`` rounds of
+  ``--calls`` calls, by **thread CPU time** (``time.thread_time``: on a shared machine it counts this
+  thread's own cycles, not the waits):
   ``full``; ``no_matmul`` (extern matmuls replaced by no-ops); ``no_kernels`` (the C++ kernels
   no-ops); ``wrapper`` (both no-ops: the Python wrapper, allocations and views alone). So
   matmuls ≈ full - no_matmul, kernels ≈ full - no_kernels, wrapper ≈ wrapper (medians, ms per call).
+
+Called on its own in a loop, a graph's ``call`` frees and re-allocates its large buffers every call,
+and glibc hands them back to the kernel and faults them in again (thousands of page faults and tens
+of ms of system time per call at the default nets, charged to the kernels that first touch them;
+inside the update it does not: ``page_faults_per_call``, ``update_page_faults_per_update``). So the
+script first raises glibc's mmap and trim thresholds (``mallopt``, where the C library is glibc;
+``config.malloc``; ``--malloc default`` leaves them, to show the effect), and the split's ``full`` matches ``in_update_ms``. ``matmul_gflops`` is the
+graphs' extern matmul FLOPs (from the recorded shapes) over their matmul time, beside this process's
+fp32 matmul peak (``matmul_peak``, as ``benchmarks.perf.profile_update``).
 
 Torch threads: ``--threads`` (default 1, as ``fitrl train``). Prints one JSON object and writes it with its
 ``provenance`` to ``benchmarks/results/fused_graph_split_<preset>.json`` (``--result PATH``; ``-``: print
@@ -30,6 +42,8 @@ from __future__ import annotations
 
 import argparse
 import copy
+import ctypes
+import ctypes.util
 import inspect
 import re
 import statistics
@@ -51,6 +65,7 @@ from fitrl.training.update import SACUpdater
 
 from benchmarks import RESULTS
 from benchmarks.perf.learner import make_batch
+from benchmarks.perf.profile_update import matmul_peak
 
 warnings.filterwarnings("ignore")
 
@@ -77,9 +92,78 @@ def _counts(mod: types.ModuleType) -> dict:
     }
 
 
-def _time_modes(mod: types.ModuleType, blocks: int, calls: int) -> dict:
-    """Median thread CPU ms per ``call`` in each of :data:`MODES`, interleaved."""
-    args = mod.get_args()
+def _quiet_malloc() -> str | None:
+    """Raise glibc's mmap and trim thresholds to 1 GiB, so freed graph buffers stay mapped (see the
+    module docstring); ``None`` where the C library is not glibc."""
+    name = ctypes.util.find_library("c")
+    try:
+        libc = ctypes.CDLL(name or "libc.so.6")
+        ok = libc.mallopt(-3, 1 << 30) == 1 and libc.mallopt(-1, 1 << 30) == 1  # M_MMAP_THRESHOLD, M_TRIM_THRESHOLD
+    except (OSError, AttributeError):
+        return None
+    return "glibc mallopt: M_MMAP_THRESHOLD and M_TRIM_THRESHOLD 1 GiB" if ok else None
+
+
+def _capture_template(self, args):  # noqa: ANN001, ANN202 - its code replaces a Runner.call's for one update
+    _fgs_captured.append([torch.empty_strided(a.size(), a.stride(), dtype=a.dtype).copy_(a)
+                          if isinstance(a, torch.Tensor) else a for a in args])
+    return _fgs_orig_call(self, args)
+
+
+def _timing_template(self, args):  # noqa: ANN001, ANN202 - its code replaces a Runner.call's while timing
+    t0 = _fgs_clock()
+    out = _fgs_orig_call(self, args)
+    _fgs_elapsed.append(_fgs_clock() - t0)
+    return out
+
+
+def _swap_call(mods: list[types.ModuleType], template: Callable | None) -> None:
+    """Run each module's ``call`` through ``template``'s code (``None``: its own code again).
+
+    The compiled function keeps its own reference to the bound ``call``, so the function's code is
+    swapped, not the attribute."""
+    for mod in mods:
+        fn = mod.call.__func__
+        if not hasattr(mod, "_fgs_orig_call"):
+            mod._fgs_orig_call = types.FunctionType(fn.__code__, fn.__globals__, "orig_call")
+            mod._fgs_captured, mod._fgs_elapsed, mod._fgs_clock, mod.torch = [], [], time.perf_counter, torch
+        fn.__code__ = (template or mod._fgs_orig_call).__code__
+
+
+def _minor_faults() -> int:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+
+
+def _matmul_flops(mod: types.ModuleType, args: list) -> int:
+    """FLOPs of the extern matmul calls of one ``call`` on ``args`` (from their operand shapes)."""
+    real = mod.extern_kernels
+    spy = types.SimpleNamespace(**{k: getattr(real, k) for k in dir(real) if not k.startswith("__")})
+    total = [0]
+
+    def counted(name: str) -> Callable:
+        f = getattr(real, name)
+
+        def g(*a, **k):
+            t = [x for x in a if isinstance(x, torch.Tensor)]
+            lhs, rhs = (t[1], t[2]) if name in ("addmm", "baddbmm") else (t[0], t[1])
+            total[0] += 2 * lhs.numel() * rhs.shape[-1]
+            return f(*a, **k)
+        return g
+
+    for m in MATMULS:
+        setattr(spy, m, counted(m))
+    mod.extern_kernels = spy
+    try:
+        mod.call(list(args))
+    finally:
+        mod.extern_kernels = real
+    return total[0]
+
+
+def _time_modes(mod: types.ModuleType, args: list, blocks: int, calls: int) -> dict:
+    """Median thread CPU ms per ``call`` on ``args`` in each of :data:`MODES`, interleaved."""
     real_ek = mod.extern_kernels
     stub_ek = types.SimpleNamespace(**{k: getattr(real_ek, k) for k in dir(real_ek) if not k.startswith("__")})
     for m in MATMULS:
@@ -109,8 +193,12 @@ def _time_modes(mod: types.ModuleType, blocks: int, calls: int) -> dict:
     finally:
         mode("full")
     med = {m: round(statistics.median(v), 3) for m, v in ms.items()}
+    faults = _minor_faults()
+    for _ in range(calls):
+        run()
     return {
         "cpu_ms": med,
+        "page_faults_per_call": round((_minor_faults() - faults) / calls, 1),
         "matmul_ms": round(med["full"] - med["no_matmul"], 3),
         "kernels_ms": round(med["full"] - med["no_kernels"], 3),
         "wrapper_ms": med["wrapper"],
@@ -131,7 +219,9 @@ def _updater(preset: str, relu_grad: str) -> tuple[SACUpdater, Callable[[], obje
 
 def run(args: argparse.Namespace) -> dict:
     torch.set_num_threads(args.threads)
-    out: dict = {"config": {"preset": args.preset, "tasks": TASKS, "obs": list(OBS), "action_dim": ACTION,
+    malloc = _quiet_malloc() if args.malloc == "quiet" else None
+    out: dict = {"matmul_peak": matmul_peak(2048, 10),
+                 "config": {"malloc": malloc, "inputs": args.inputs, "preset": args.preset, "tasks": TASKS, "obs": list(OBS), "action_dim": ACTION,
                             "batch_per_task": NETWORK_PRESETS[args.preset]["batch_per_task"],
                             "threads": args.threads, "blocks": args.blocks, "calls": args.calls,
                             "clock": "time.thread_time"}}
@@ -146,10 +236,25 @@ def run(args: argparse.Namespace) -> dict:
         if len(new) < 2:
             raise RuntimeError(f"relu_grad={relu_grad}: found {len(new)} new Inductor modules, expected 2 "
                                f"(a graph compiled earlier in this process is not loaded again)")
-        counted = sorted(((m, _counts(m)) for m in new), key=lambda mc: -mc[1]["extern_matmul_calls"])
-        res = {}
-        for name, (mod, cnt) in zip(("step", "target"), counted[:2]):
-            res[name] = {**cnt, **_time_modes(mod, args.blocks, args.calls)}
+        counted = sorted(((m, _counts(m)) for m in new), key=lambda mc: -mc[1]["extern_matmul_calls"])[:2]
+        mods = [m for m, _ in counted]
+        _swap_call(mods, _capture_template)
+        step()
+        _swap_call(mods, _timing_template)
+        faults = _minor_faults()
+        for _ in range(args.calls):
+            step()
+        update_faults = (_minor_faults() - faults) / args.calls
+        _swap_call(mods, None)
+        res: dict = {"update_page_faults_per_update": round(update_faults, 1)}
+        for name, (mod, cnt) in zip(("step", "target"), counted):
+            inputs = mod._fgs_captured[0] if args.inputs == "recorded" else mod.get_args()
+            flops = _matmul_flops(mod, inputs)
+            res[name] = {**cnt, "in_update_ms": round(statistics.median(mod._fgs_elapsed) * 1e3, 3),
+                         "matmul_gflop_per_call": round(flops / 1e9, 4),
+                         **_time_modes(mod, inputs, args.blocks, args.calls)}
+            res[name]["matmul_gflops"] = round(flops / 1e9 / (res[name]["matmul_ms"] / 1e3), 1) \
+                if res[name]["matmul_ms"] > 0 else None
         out[f"relu_grad_{relu_grad}"] = res
     return out
 
@@ -159,6 +264,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--preset", default="default", help=f"one of {sorted(NETWORK_PRESETS)}")
     p.add_argument("--relu-grads", default="mask,sign", help=f"comma-separated, each one of {list(RELU_GRADS)}")
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--inputs", default="recorded", help="recorded (the inputs of a real update, the default) or "
+                   "random (the module's own get_args, as this script did before)")
+    p.add_argument("--malloc", default="quiet", help="quiet (raise glibc's mmap/trim thresholds, the default) "
+                   "or default (leave them: the graphs' page faults outside the update are timed too)")
     p.add_argument("--blocks", type=int, default=8, help="interleaved rounds of the four modes")
     p.add_argument("--calls", type=int, default=10, help="graph calls per mode and round")
     p.add_argument("--result", default=None,
@@ -166,6 +275,8 @@ def main(argv: list[str] | None = None) -> None:
     args = p.parse_args(argv)
     try:
         check_choice("--preset", args.preset, sorted(NETWORK_PRESETS))
+        check_choice("--malloc", args.malloc, ("quiet", "default"))
+        check_choice("--inputs", args.inputs, ("recorded", "random"))
         args.relu_grads = [check_choice("--relu-grads", r, tuple(RELU_GRADS)) for r in args.relu_grads.split(",")]
         for name in ("threads", "blocks", "calls"):
             check_int(f"--{name}", getattr(args, name), lo=1)
