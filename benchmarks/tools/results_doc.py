@@ -33,7 +33,7 @@ SEED_TABLE = "seeds_default_l2.json"
 SUBTASKS = ("T1", "T2", "T3", "T4")
 GROUPS = tuple(f"G{i}" for i in range(1, 9))
 #: (key in default_run.json, label) in the order of the paper's Table 3
-METHODS = (("fbcc", "FBCC (tuned constant gains)"), ("mdrl", "MDRL (FVFC with k_V = 0)"),
+METHODS = (("fbcc", "FBCC (tuned constant gains)"), ("mdrl", "MDRL (SAC on FBCC's gains, after [16])"),
            ("fvfc-cp", "FVFC-CP (k̂)"), ("dr", "DR (domain randomisation)"),
            ("fvfc-mtrl", "FVFC-MTRL (teacher)"), ("fvfc-mtrl-pd", "FVFC-MTRL-PD (student)"))
 
