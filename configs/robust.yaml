@@ -1,9 +1,10 @@
 # The robust recipe (beyond the paper; issue 32): fitrl train --config robust, or fitrl run robust
 # (configs/run/robust.yaml). Merged over configs/default.yaml (the paper-faithful default, unchanged).
 #
-# NOT MEASURED YET: no number in README or docs comes from this recipe. The levers below are built and
-# tested (tests/test_margin.py, tests/test_validation_select.py, tests/test_subtask_fits.py), but their
-# 5-seed effect on T1-T4, G1-G8, the fit sweep and the robustness grid is still to be run; the weights
+# MEASURED ON ONE SEED ONLY (docs/learning.md, "The robust recipe, first seed in the refit cell"): the student's
+# G1-G8 mean rose 73.75 -> 83.5 % over the default recipe on seed 0, with T1-T4 unchanged. The levers below are
+# built and tested (tests/test_margin.py, tests/test_validation_select.py, tests/test_subtask_fits.py). Still to
+# be run: the other four seeds, DR under the same recipe, the fit sweep and the robustness grid. The weights
 # are first guesses, sized from Eq. 15's terms, not tuned.
 #
 # Levers on:
