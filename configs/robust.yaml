@@ -1,11 +1,11 @@
 # The robust recipe (beyond the paper; issue 32): fitrl train --config robust, or fitrl run robust
 # (configs/run/robust.yaml). Merged over configs/default.yaml (the paper-faithful default, unchanged).
 #
-# MEASURED ON ONE SEED ONLY (docs/learning.md, "The robust recipe, first seed in the refit cell"): the student's
-# G1-G8 mean rose 73.75 -> 83.5 % over the default recipe on seed 0, with T1-T4 unchanged. The levers below are
-# built and tested (tests/test_margin.py, tests/test_validation_select.py, tests/test_subtask_fits.py). Still to
-# be run: the other four seeds, DR under the same recipe, the fit sweep and the robustness grid. The weights
-# are first guesses, sized from Eq. 15's terms, not tuned.
+# MEASURED ON THREE SEEDS (docs/learning.md, "The robust recipe, first seeds in the refit cell"): the student's
+# G1-G8 mean is 82.25-83.5 % on seeds 0-2 (default recipe 73.75-81.75 %), with T1-T4 and forces level; the
+# targets are not met. The levers below are built and tested (tests/test_margin.py,
+# tests/test_validation_select.py, tests/test_subtask_fits.py). Still to be run: seeds 3-4, DR under the same
+# recipe, the fit sweep and the robustness grid. The weights are first guesses, sized from Eq. 15's terms, not tuned.
 #
 # Levers on:
 # - fits drawn over each subtask's interval at every reset (a batch's unknown fit, not four fixed pegs);
