@@ -22,9 +22,10 @@ For ``loss.update_path: fused`` (:class:`fitrl.losses.fused.FusedStep`, compiled
   matmuls ≈ full - no_matmul, kernels ≈ full - no_kernels, wrapper ≈ wrapper (medians, ms per call).
 
 Called on its own in a loop, a graph's ``call`` frees and re-allocates its large buffers every call,
-and glibc hands them back to the kernel and faults them in again (thousands of page faults and tens
-of ms of system time per call at the default nets, charged to the kernels that first touch them;
-inside the update it does not: ``page_faults_per_call``, ``update_page_faults_per_update``). So the
+and glibc can hand them back to the kernel and fault them in again (it did in an in-process check:
+thousands of page faults and tens of ms of system time per step-graph call at the default nets,
+charged to the kernels that first touch them; inside the update it does not: ``page_faults_per_call``,
+``update_page_faults_per_update``). So the
 script first raises glibc's mmap and trim thresholds (``mallopt``, where the C library is glibc;
 ``config.malloc``; ``--malloc default`` leaves them, to show the effect), and the split's ``full`` matches ``in_update_ms``. ``matmul_gflops`` is the
 graphs' extern matmul FLOPs (from the recorded shapes) over their matmul time, beside this process's
@@ -54,6 +55,7 @@ from collections.abc import Callable
 
 import torch
 from torch._inductor.codecache import PyCodeCache
+from torch.utils.flop_counter import FlopCounterMode
 from torchrl.objectives import ValueEstimators
 
 from fitrl.common.provenance import write_and_print
@@ -137,29 +139,12 @@ def _minor_faults() -> int:
 
 
 def _matmul_flops(mod: types.ModuleType, args: list) -> int:
-    """FLOPs of the extern matmul calls of one ``call`` on ``args`` (from their operand shapes)."""
-    real = mod.extern_kernels
-    spy = types.SimpleNamespace(**{k: getattr(real, k) for k in dir(real) if not k.startswith("__")})
-    total = [0]
-
-    def counted(name: str) -> Callable:
-        f = getattr(real, name)
-
-        def g(*a, **k):
-            t = [x for x in a if isinstance(x, torch.Tensor)]
-            lhs, rhs = (t[1], t[2]) if name in ("addmm", "baddbmm") else (t[0], t[1])
-            total[0] += 2 * lhs.numel() * rhs.shape[-1]
-            return f(*a, **k)
-        return g
-
-    for m in MATMULS:
-        setattr(spy, m, counted(m))
-    mod.extern_kernels = spy
-    try:
+    """FLOPs of one ``call`` on ``args``, by ``torch.utils.flop_counter`` (its C++ kernels are not ``aten``
+    ops, so this counts the extern matmuls)."""
+    counter = FlopCounterMode(display=False)
+    with counter:
         mod.call(list(args))
-    finally:
-        mod.extern_kernels = real
-    return total[0]
+    return int(counter.get_total_flops())
 
 
 def _time_modes(mod: types.ModuleType, args: list, blocks: int, calls: int) -> dict:

@@ -45,10 +45,11 @@ from benchmarks import RESULTS
 RESULT = RESULTS / "axial_floor.json"
 DZ_REF_M = 5e-5  # |Δz_ref| of Eq. 13 (Table 2)
 I_KFZ = GAIN_NAMES.index("k_Fz")
-_HALF = 0.5 * (float(GAIN_HIGH[I_KFZ]) - float(GAIN_LOW[I_KFZ]))
+K_FZ_MAX = float(f"{float(GAIN_HIGH[I_KFZ]):.6g}")  # Table 2's 3e-5 (the float32 bound, rounded)
+_HALF = 0.5 * (K_FZ_MAX - float(GAIN_LOW[I_KFZ]))
 #: the default k_F,z settings: k̂'s, the tops of the residual ranges 0.4 and 1.0, Table 2's bound
 DEFAULT_K_FZ = (float(DEFAULT_K_HAT[I_KFZ]), float(DEFAULT_K_HAT[I_KFZ]) + 0.4 * _HALF,
-                float(DEFAULT_K_HAT[I_KFZ]) + 1.0 * _HALF, float(f"{float(GAIN_HIGH[I_KFZ]):.6g}"))
+                float(DEFAULT_K_HAT[I_KFZ]) + 1.0 * _HALF, K_FZ_MAX)
 PAPER = {t: {m: dict(zip(("F_x", "F_y", "F_z"), table[m][:3])) for m in ("fvfc-cp", "fvfc-mtrl-pd")}
          for t, table in (("T2", P.TABLE4_T2), ("T4", P.TABLE5_T4))}
 
@@ -65,7 +66,6 @@ def parse_k_fz(text: str) -> list[float]:
         ValueError: --k-fz: 4e-05 is outside (0, 3e-05] m/N (Table 2's k_F,z range, above 0)
     """
     out = []
-    hi = float(f"{float(GAIN_HIGH[I_KFZ]):.6g}")  # 3e-5 (the float32 bound, rounded)
     for part in text.split(","):
         part = part.strip()
         if not part:
@@ -74,8 +74,8 @@ def parse_k_fz(text: str) -> list[float]:
             v = float(part)
         except ValueError:
             raise ValueError(f"--k-fz: {part!r} is not a number") from None
-        if not (0.0 < v <= hi):
-            raise ValueError(f"--k-fz: {v:g} is outside (0, {hi:g}] m/N (Table 2's k_F,z range, above 0)")
+        if not (0.0 < v <= K_FZ_MAX):
+            raise ValueError(f"--k-fz: {v:g} is outside (0, {K_FZ_MAX:g}] m/N (Table 2's k_F,z range, above 0)")
         out.append(v)
     if not out:
         raise ValueError("--k-fz: no value given")
