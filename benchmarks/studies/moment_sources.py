@@ -53,7 +53,7 @@ from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_LOW
 from fitrl.transforms.methods import tuned_gains
 
 from benchmarks import RESULTS
-from benchmarks.studies.oracle_schedule import DEPTH_KEYS, schedule_policy
+from benchmarks.studies.oracle_schedule import DEPTH_KEYS, action_for, schedule_policy
 
 G = {n: i for i, n in enumerate(GAIN_NAMES)}
 F = {n: i for i, n in enumerate(FBCC_GAIN_NAMES)}
@@ -97,7 +97,7 @@ LANDING = [(0.4, 6e-6, 0.9), (0.4, 9e-6, 0.9), (0.4, 1.2e-5, 0.9), (1.0, 1.6e-5,
 
 def landing_policy(fraction: float, entry: float, switch_mm: float) -> Callable:
     """The schedule's ``policy_for``: k_F,z = ``entry`` until the robot's depth estimate reaches ``switch_mm``, then 0."""
-    return schedule_policy(fraction, entry, 0.0, switch_mm, DEPTH_KEYS["observed"])
+    return schedule_policy(action_for(entry, fraction), action_for(0.0, fraction), switch_mm, DEPTH_KEYS["observed"])
 
 
 def constant_env(mode: str, gains: torch.Tensor, variation: VariationConfig, seed: int, fraction: float = 0.4):

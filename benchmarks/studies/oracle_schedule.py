@@ -45,29 +45,52 @@ from benchmarks import RESULTS
 
 KFZ = GAIN_NAMES.index("k_Fz")
 
-# (residual_fraction, k_Fz entry, k_Fz inside, switch depth in mm); the first row is k̂ (FVFC-CP)
+# (residual_fraction, a_Fz entry, a_Fz inside, switch depth in mm): the schedule as residual actions
+# (Eq. 14: a = -1 the range's stiff end, 0 k̂, +1 its soft end), so it follows k̂ when the cell is refitted;
+# the first row is k̂ (FVFC-CP). Under the first cell's k̂ (k_Fz 6e-6) these are the k_Fz pairs
+# 6e-6 / 6e-6, 9e-6 / 3e-6, 1.05e-5 / 1.5e-6, 1.2e-5 / 0 (three switch depths), 1.2e-5 / 1.2e-5 and 0 / 0.
 SETTINGS = [
-    (0.2, 6e-6, 6e-6, 0.2),
-    (0.2, 9e-6, 3e-6, 0.2),
-    (0.3, 1.05e-5, 1.5e-6, 0.2),
-    (0.4, 1.2e-5, 0.0, 0.2),
-    (0.4, 1.2e-5, 0.0, 0.1),
-    (0.4, 1.2e-5, 0.0, 0.5),
-    (0.4, 1.2e-5, 1.2e-5, 0.2),
-    (0.4, 0.0, 0.0, 0.2),
+    (0.2, 0.0, 0.0, 0.2),
+    (0.2, 1.0, -1.0, 0.2),
+    (0.3, 1.0, -1.0, 0.2),
+    (0.4, 1.0, -1.0, 0.2),
+    (0.4, 1.0, -1.0, 0.1),
+    (0.4, 1.0, -1.0, 0.5),
+    (0.4, 1.0, 1.0, 0.2),
+    (0.4, -1.0, -1.0, 0.2),
 ]
+
+
 #: --depth observed: the bang-bang schedule over switch depths of the robot's estimate (mm)
 def bang_bang(switch_mm: float) -> tuple[float, float, float, float]:
-    """The observed-depth setting: the full residual range, k_F,z soft (1.2e-5) until ``switch_mm``, then 0."""
-    return (0.4, 1.2e-5, 0.0, switch_mm)
+    """The observed-depth setting: the full residual range (0.4), k_F,z at its soft end until ``switch_mm``,
+    then at its stiff end."""
+    return (0.4, 1.0, -1.0, switch_mm)
 
 
 OBSERVED_SETTINGS = [bang_bang(d) for d in (0.2, 0.4, 0.6, 0.8, 1.0, 1.5, 2.5)]
 DEPTH_KEYS = {"true": ("privileged", "depth"), "observed": ("robot", "depth_est")}
 
 
+def kfz_of(action: float, fraction: float) -> float:
+    """The k_F,z that the residual action ``action`` ∈ [−1, 1] gives with ``fraction`` (Eq. 14, residual map).
+
+    >>> kfz_of(0.0, 0.4) == float(DEFAULT_K_HAT[KFZ])
+    True
+    """
+    if not -1.0 <= action <= 1.0:
+        raise ValueError(f"a_Fz = {action:g} is outside [-1, 1]")
+    half = fraction * 0.5 * float(GAIN_HIGH[KFZ] - GAIN_LOW[KFZ])
+    return float(DEFAULT_K_HAT[KFZ]) + action * half
+
+
 def action_for(k_fz: float, fraction: float) -> float:
-    """The residual action a_Fz ∈ [−1, 1] that gives ``k_fz`` (Eq. 14, residual map)."""
+    """The residual action a_Fz ∈ [−1, 1] that gives ``k_fz`` (Eq. 14, residual map); a value outside the
+    range around k̂ is an error naming it.
+
+    >>> action_for(float(DEFAULT_K_HAT[KFZ]), 0.4)
+    0.0
+    """
     half = fraction * 0.5 * float(GAIN_HIGH[KFZ] - GAIN_LOW[KFZ])
     a = (k_fz - float(DEFAULT_K_HAT[KFZ])) / half
     if not -1.0 - 1e-6 <= a <= 1.0 + 1e-6:
@@ -76,13 +99,10 @@ def action_for(k_fz: float, fraction: float) -> float:
     return float(np.clip(a, -1.0, 1.0))
 
 
-def with_kfz_schedule(policy: Callable, fraction: float, entry: float, inside: float | None, switch_mm: float,
+def with_kfz_schedule(policy: Callable, a_entry: float, a_inside: float, switch_mm: float,
                       depth_key=DEPTH_KEYS["true"]) -> Callable:
-    """``policy`` with its k_F,z action replaced: ``entry`` while ``td[depth_key]`` is less than
-    ``switch_mm`` deep, ``inside`` below it (Eq. 14's residual map with ``fraction``; ``None``: the range's stiff
-    end, a = −1); its other actions kept."""
-    a_entry = action_for(entry, fraction)
-    a_inside = -1.0 if inside is None else action_for(inside, fraction)
+    """``policy`` with its k_F,z action replaced: ``a_entry`` while ``td[depth_key]`` is less than
+    ``switch_mm`` deep, ``a_inside`` below it (residual actions in [−1, 1]); its other actions kept."""
 
     def scheduled(td):
         td = policy(td)
@@ -94,19 +114,17 @@ def with_kfz_schedule(policy: Callable, fraction: float, entry: float, inside: f
     return scheduled
 
 
-def schedule_policy(fraction: float, entry: float, inside: float, switch_mm: float,
-                    depth_key=DEPTH_KEYS["true"]) -> Callable:
+def schedule_policy(a_entry: float, a_inside: float, switch_mm: float, depth_key=DEPTH_KEYS["true"]) -> Callable:
     """``policy_for(env)`` of the two-phase schedule: :func:`with_kfz_schedule` on the constant policy
     a = 0, i.e. every other gain at k̂."""
     def policy_for(env):
-        return with_kfz_schedule(zero_policy(env.action_spec.shape[-1]), fraction, entry, inside, switch_mm,
-                                 depth_key)
+        return with_kfz_schedule(zero_policy(env.action_spec.shape[-1]), a_entry, a_inside, switch_mm, depth_key)
     return policy_for
 
 
-def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: float, trials: int, seed: int,
+def run_setting(tasks, fraction: float, a_entry: float, a_inside: float, switch_mm: float, trials: int, seed: int,
                 variation: VariationConfig, depth_key=DEPTH_KEYS["true"]) -> dict:
-    policy_for = schedule_policy(fraction, entry, inside, switch_mm, depth_key)
+    policy_for = schedule_policy(a_entry, a_inside, switch_mm, depth_key)
 
     def make_env(ts, n, slot_tasks):
         return make_agent_env(ts, n, controller=FVFCController(residual_fraction=fraction), vision="analytic",
@@ -123,7 +141,8 @@ def run_setting(tasks, fraction: float, entry: float, inside: float, switch_mm: 
                 fails[FAILURE_CODES[r.failure_code]] = fails.get(FAILURE_CODES[r.failure_code], 0) + 1
         per_task[t.name] = {"success": float(np.mean([r.success for r in rs])), "failures": fails,
                             "mean_steps": float(np.mean([r.steps for r in rs]))}
-    return {"residual_fraction": fraction, "k_Fz_entry": entry, "k_Fz_inside": inside, "switch_mm": switch_mm,
+    return {"residual_fraction": fraction, "k_Fz_entry": kfz_of(a_entry, fraction),
+            "k_Fz_inside": kfz_of(a_inside, fraction), "switch_mm": switch_mm,
             "per_task": per_task, "worst_task_success": min(v["success"] for v in per_task.values())}
 
 

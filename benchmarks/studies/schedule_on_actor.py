@@ -49,7 +49,9 @@ def with_kfz_schedule(policy: Callable, switch_mm: float, fraction: float, entry
     """``policy`` with its k_F,z action replaced: ``entry`` while the robot's depth estimate is less than
     ``switch_mm`` deep, ``inside`` below it (default: the residual range's stiff end, a = −1; k_F,z = 0 around the
     k̂ the committed results used) (``oracle_schedule.with_kfz_schedule`` on the observed depth)."""
-    return oracle_schedule.with_kfz_schedule(policy, fraction, entry, inside, switch_mm, DEPTH_KEYS["observed"])
+    a_inside = -1.0 if inside is None else oracle_schedule.action_for(inside, fraction)
+    return oracle_schedule.with_kfz_schedule(policy, oracle_schedule.action_for(entry, fraction), a_inside, switch_mm,
+                                             DEPTH_KEYS["observed"])
 
 
 def cells(rows) -> dict:
