@@ -3,7 +3,8 @@
 Tables: the default run (``default_run.json``: success per method beside the paper's Table 3 mean,
 control steps, wall-clock and memory per stage), other default-run results side by side, the seed table
 (``seeds_default_l2.json``: per seed teacher, student, groups, fit sweep, DR, PD − DR, forces), every
-seed table side by side (``seeds_*.json``), and the observed-depth oracle schedule
+seed table side by side (``seeds_*.json``), the refit cell's default and robust recipes per seed
+(``RECIPES``), the robust recipe's robustness grid (``ROBUSTNESS``), and the observed-depth oracle schedule
 (``oracle_schedule_observed*_switch*.json``). Each table names its file and the commit and date of that
 file's ``provenance``. ``tests/test_results_doc.py`` checks that the committed page is what this writes.
 
@@ -189,6 +190,98 @@ def seed_tables(results: Path) -> list[str]:
             + table(["file", "overrides", "seeds", "teachers meeting", "students meeting", "student G6",
                      "student G7", "student sweep lowest", "PD − DR, G1–G8 mean"], rows))
 
+#: the refit cell's two recipes over the same seeds and episodes: (label, result file)
+RECIPES = (("default", "seeds_calibrated_5.json"), ("robust", "seeds_robust.json"))
+FORCE_KEYS = (("axial_n", "axial N"), ("lateral_n", "lateral N"), ("moment_nm", "moment N·m"))
+
+
+def recipes(results: Path) -> list[str]:
+    """The paper-faithful default recipe beside the robust one (``RECIPES``), per seed: the student on
+    T1–T4, G1–G8 and the fit sweep, DR where it was trained, PD − DR, and the student's force maxima with
+    the robust/default ratio per seed. Nothing unless both files exist."""
+    if not all((results / f).is_file() for _, f in RECIPES):
+        return []
+    ds = {label: _load(results, f) for label, f in RECIPES}
+    out = ["## The refit cell: the default recipe beside the robust one", ""]
+    for label, f in RECIPES:
+        d = ds[label]
+        out += [f"- {label}: {source(f, d)}: `{d['provenance']['command']}`; {d['trials_per_task']} episodes per "
+                f"cell, evaluation seed {d['eval_seed']}."]
+    out += [""]
+    rows = []
+    for label, _ in RECIPES:
+        d = ds[label]
+        for s, r in d["seeds"].items():
+            g = r.get("student_groups", {})
+            sweep = r.get("student_sweep")
+            dr_g = r.get("dr_groups")
+            rows.append([label, s, ints(r["student"][t] for t in SUBTASKS), ints(g[x] for x in GROUPS) if g else "–",
+                         pct(sum(g.values()) / len(g)) if g else "–", pct(min(sweep.values())) if sweep else "–",
+                         pct(sum(dr_g.values()) / len(dr_g)) if dr_g else "–",
+                         pct(min(r["dr_sweep"].values())) if r.get("dr_sweep") else "–"])
+    out += ["The student (FVFC-MTRL-PD) per seed, and DR where the recipe trained it:", ""]
+    out += table(["recipe", "seed", "student T1 / T2 / T3 / T4", "student G1 … G8", "student G1–G8 mean",
+                  "student sweep lowest", "DR G1–G8 mean", "DR sweep lowest"], rows)
+    for label, _ in RECIPES:
+        pdr = ds[label].get("pd_minus_dr")
+        if pdr:
+            out += [f"PD − DR under the {label} recipe (percentage points, mean over the cells; spread over seeds):", ""]
+            parts = [k for k in ("groups", "sweep") if pdr.get(k)]
+            out += table(["seed", *(f"PD − DR, {'G1–G8' if k == 'groups' else 'sweep'}" for k in parts)],
+                         [[s, *(pts(pdr[k]["per_seed"][s]["mean"]) for k in parts)] for s in pdr[parts[0]]["per_seed"]]
+                         + [["mean (min … max)", *(f"{pts(pdr[k]['mean'])} ({pts(pdr[k]['min'])} … {pts(pdr[k]['max'])})"
+                                                  for k in parts)]])
+    base, rob = (ds[label]["forces"]["per_seed"] for label, _ in RECIPES)
+    common = [s for s in rob if s in base]
+    rows = [[s, *(f"{base[s]['fvfc-mtrl-pd'][k]:.3g} → {rob[s]['fvfc-mtrl-pd'][k]:.3g} "
+                  f"({rob[s]['fvfc-mtrl-pd'][k] / base[s]['fvfc-mtrl-pd'][k]:.3f}×)" for k, _ in FORCE_KEYS)]
+            for s in common]
+    out += [f"The student's force maxima, default → robust ({ds['robust']['forces']['metric']}; cells "
+            f"{', '.join(ds['robust']['forces']['cells'])}):", ""]
+    out += table(["seed", *(name for _, name in FORCE_KEYS)], rows)
+    return out
+
+ROBUSTNESS = "robustness_robust.json"
+
+
+def robustness_grid(results: Path) -> list[str]:
+    """The robust recipe's robustness grid (``robustness_robust.json``, ``benchmarks/reproduce/
+    robustness_seeds.py``): success per fit × hole edge for k̂ (FVFC-CP) and, per seed, the student and DR;
+    the cells under k̂, the cells where k̂ or DR reach 90 % and the student does not, and student − DR.
+    Nothing when the file is absent."""
+    if not (results / ROBUSTNESS).is_file():
+        return []
+    d = _load(results, ROBUSTNESS)
+    g = d["grid"]
+    fits = [f"{f:+.3f}".replace("-", "−") for f in g["fits_mm"]]
+    out = ["## The robust recipe's robustness grid (hole geometries no training draw holds)", "",
+           f"{source(ROBUSTNESS, d)}: `{d['provenance']['command']}`; {d['trials']} episodes per cell, episode seed "
+           f"{d['seed']}, cell `{d['cell']}`. Success per fit (mm) and hole edge; the start-offset rows are the "
+           f"start-error range scaled {', '.join(f'{x:g}' for x in g['offset_scales'])}× at fits "
+           f"{', '.join(f'{x:g}' for x in g['offset_fits_mm'])} mm.", ""]
+
+    def block(name: str, m: dict) -> list[list[str]]:
+        return [[name, c, *(ints([v]) for v in row)] for c, row in zip(g["chamfers"], m["map"])]
+
+    rows = block("FVFC-CP (k̂)", d["fvfc-cp"])
+    for k, r in d["seeds"].items():
+        rows += block(f"student, seed {k}", r["fvfc-mtrl-pd"]) + block(f"DR, seed {k}", r["dr"])
+    out += table(["method", "hole edge", *fits], rows)
+    rows = [["FVFC-CP (k̂)", *(" / ".join(ints([v]) for v in o) for o in d["fvfc-cp"]["offset"])]]
+    for k, r in d["seeds"].items():
+        rows += [[f"{name}, seed {k}", *(" / ".join(ints([v]) for v in o) for o in r[m]["offset"])]
+                 for m, name in (("fvfc-mtrl-pd", "student"), ("dr", "DR"))]
+    out += ["Start-offset scales, success per scale at each fit:", ""]
+    out += table(["method", *(f"fit {f:g} mm" for f in g["offset_fits_mm"])], rows)
+    n_cells = len(g["fits_mm"]) * len(g["chamfers"]) + len(g["offset_fits_mm"]) * len(g["offset_scales"])
+    out += table(["seed", "student cells under k̂ (of " + str(n_cells) + ")", "largest deficit to k̂",
+                  f"cells k̂ or DR reach {pct(d['target'])} and the student not", "student − DR, mean (min)"],
+                 [[k, len(r["below_base"]),
+                   pts(min((b["success"] - b["base"] for b in r["below_base"]), default=0.0)),
+                   len(r["misses_90"]), f"{pts(r['pd_minus_dr']['mean'])} ({pts(r['pd_minus_dr']['min'])})"]
+                  for k, r in d["seeds"].items()])
+    return out
+
 
 def oracle(results: Path) -> list[str]:
     files = sorted(results.glob("oracle_schedule_observed*_switch*.json"))
@@ -197,15 +290,17 @@ def oracle(results: Path) -> list[str]:
         d = json.loads(f.read_text())
         for s in d["settings"]:
             per = s["per_task"]
-            rows.append([source(f.name, d), f"{s['switch_mm']:g}", d["trials"],
+            rows.append([source(f.name, d), f"{s['switch_mm']:g}", f"{s['k_Fz_entry']:.3g} / {s['k_Fz_inside']:.3g}",
+                         d["trials"],
                          *(pct(per[c]["success"]) if c in per else "–" for c in (*SUBTASKS, *GROUPS)),
                          pct(min((v["success"] for k, v in per.items() if k.startswith("f")), default=None))
                          if any(k.startswith("f") for k in per) else "–"])
     return (["## A fixed k_F,z schedule on the robot's own depth estimate", "",
-             "`python -m benchmarks.studies.oracle_schedule --depth observed`: k_F,z at 1.2e-5 until the switch "
-             "depth, 0 after, every other gain at k̂ — no learning; how far the benchmark's targets are reachable.",
+             "`python -m benchmarks.studies.oracle_schedule --depth observed`: k_F,z at the soft end of the residual "
+             "range until the switch depth, at its stiff end after, every other gain at k̂ (the cell's at the "
+             "file's commit) — no learning; how far the benchmark's targets are reachable.",
              ""]
-            + table(["file", "switch (mm)", "trials", *SUBTASKS, *GROUPS, "sweep lowest"], rows))
+            + table(["file", "switch (mm)", "k_F,z entry / inside", "trials", *SUBTASKS, *GROUPS, "sweep lowest"], rows))
 
 
 CALIBRATION = "calibrate_cell.json"
@@ -260,7 +355,7 @@ def render(results: Path = RESULTS) -> str:
              "episodes that reach the success depth; the groups G1–G8 are the paper's Table 6 batches; the fit "
              "sweep plays fits over [−0.04, +0.04] mm. Commands are quoted as each file recorded them (the scripts now run "
              "as `python -m benchmarks.<kind>.<name>`). What was tried and why: `docs/learning.md`.", ""]
-    for part in (default_run, calibration, default_runs, seed_table, seed_tables, oracle):
+    for part in (default_run, calibration, default_runs, seed_table, seed_tables, recipes, robustness_grid, oracle):
         lines += part(results)
     return "\n".join(lines).rstrip("\n") + "\n"
 
