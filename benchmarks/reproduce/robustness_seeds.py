@@ -7,7 +7,7 @@ no learning) once, on the same seeded episodes. Written with provenance to ``--r
     {"config", "trials", "seed", "grid", "fvfc-cp": {map, fit, chamfer, offset, offset_mean},
      "seeds": {K: {"fvfc-mtrl-pd": {...}, "dr": {...}, "below_base": [{"cell", "success", "base"}],
                    "misses_90": [{"cell", "success", "base", "dr"}], "pd_minus_dr": {"mean", "min"}}},
-     "summary": {"n_seeds", "seeds_never_below_base", "seeds_meeting_90", "pd_minus_dr_mean"}}
+     "summary": {"n_seeds", "seeds_never_below_base", "seeds_meeting_90", "pd_minus_dr_mean"}, "seconds"}
 
 ``below_base``: the student's cells under k̂'s success (the robust recipe's "never below k̂"); ``misses_90``:
 cells where k̂ or DR reach 90 % and the student does not; ``pd_minus_dr``: student − DR over every grid
@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 from fitrl.common.validate import check_int
@@ -99,6 +100,7 @@ def main(argv: list[str] | None = None) -> int:
     from fitrl.models.saved_actor import read_meta
     from benchmarks import RESULTS
 
+    t0 = time.time()
     grid = RobustnessGrid().check()
     cells, offsets = grid_tasks(grid)
     names = [t.name for t in cells + offsets]
@@ -127,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
               "summary": {"n_seeds": len(seeds),
                           "seeds_never_below_base": [k for k, r in per_seed.items() if not r["below_base"]],
                           "seeds_meeting_90": [k for k, r in per_seed.items() if not r["misses_90"]],
-                          "pd_minus_dr_mean": sum(r["pd_minus_dr"]["mean"] for r in per_seed.values()) / len(seeds)}}
+                          "pd_minus_dr_mean": sum(r["pd_minus_dr"]["mean"] for r in per_seed.values()) / len(seeds)},
+              "seconds": round(time.time() - t0, 1)}  # this call's; cached evaluations cost nothing here
     out = args.result or RESULTS / f"robustness_{Path(args.config).stem}.json"
     write_and_print(out, result, indent=1)
     return 0
