@@ -5,8 +5,8 @@ control steps, wall-clock and memory per stage), other default-run results side 
 (``seeds_default_l2.json``: per seed teacher, student, groups, fit sweep, DR, PD − DR, forces), every
 seed table side by side (``seeds_*.json``), the refit cell's default and robust recipes per seed
 (``RECIPES``), the robust recipe's robustness grid (``ROBUSTNESS``), and the observed-depth oracle schedule
-(``oracle_schedule_observed*_switch*.json``). Each table names its file and the commit and date of that
-file's ``provenance``. ``tests/test_results_doc.py`` checks that the committed page is what this writes.
+(``oracle_schedule_observed*_switch*.json``, ``ORACLE_REFIT``). Each table names its file and the commit
+and date of that file's ``provenance``. ``tests/test_results_doc.py`` checks that the committed page is what this writes.
 
 Usage:
     python -m benchmarks.tools.results_doc            # writes docs/results.md
@@ -283,8 +283,12 @@ def robustness_grid(results: Path) -> list[str]:
     return out
 
 
+#: the schedule re-run in the refit cell (its own name: the files above are the first cell's)
+ORACLE_REFIT = "oracle_schedule_observed_refit*.json"
+
+
 def oracle(results: Path) -> list[str]:
-    files = sorted(results.glob("oracle_schedule_observed*_switch*.json"))
+    files = sorted(results.glob("oracle_schedule_observed*_switch*.json")) + sorted(results.glob(ORACLE_REFIT))
     rows = []
     for f in files:
         d = json.loads(f.read_text())
