@@ -1,6 +1,7 @@
 # fitrl run robust: the robust recipe (configs/robust.yaml, beyond the paper; issue 32) end to end, with the
 # robustness report (eval/robustness.{json,png,md}, a "Robustness" section in report.md).
-# NOT MEASURED YET: its numbers (5 seeds, wall-clock) are still to be run; nothing in README or docs cites it.
+# Its recipe is measured on five seeds through benchmarks/reproduce/seeds.py (docs/robust.md); this pipeline's own
+# wall-clock is not measured yet.
 # DR on equal terms: every training run of a pipeline is trained on train.config, so DR gets the same
 # margin term, validation cells and selection (it draws its fits over the whole range, as by default),
 # and MTRL's env-step budget. MDRL is off: the issue compares the student with DR and FVFC-CP.
