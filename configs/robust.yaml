@@ -2,7 +2,7 @@
 # (configs/run/robust.yaml). Merged over configs/default.yaml (the paper-faithful default, unchanged).
 #
 # MEASURED ON FIVE SEEDS (docs/robust.md, its first paragraph; the tables in docs/learning.md): the student's
-# G1-G8 mean is 74.25-83.5 % on seeds 0-4 (default recipe 73.75-81.75 % on seeds 0-2), DR under this recipe
+# G1-G8 mean is 74.25-83.5 % on seeds 0-4 (default recipe 73.37-81.75 % on the same seeds), DR under this recipe
 # is level with it (PD - DR -1.7 points on G1-G8), and the targets are not met. The levers below are built
 # and tested (tests/test_margin.py, tests/test_validation_select.py, tests/test_subtask_fits.py). The weights
 # are first guesses, sized from Eq. 15's terms, not tuned.
