@@ -25,6 +25,7 @@ import sys
 import time
 from pathlib import Path
 
+from fitrl.common.io import write_json_atomic
 from fitrl.common.validate import check_int
 
 #: the student's success needed where k̂ or DR reaches it (issue 32's grid target)
@@ -42,9 +43,7 @@ def _cached(path: Path, key: dict, compute) -> dict:
         if d.get("key") == key:
             return d["result"]
     res = compute()
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"key": key, "result": res}))
-    tmp.replace(path)
+    write_json_atomic(path, {"key": key, "result": res}, indent=None)
     return res
 
 

@@ -38,7 +38,8 @@ from fitrl.envs.config import EpisodeConfig
 from fitrl.envs.tasks import Task, batch_groups, fit_sweep
 from fitrl.envs.peg_env import FAILURE_CODES
 from fitrl.episodes.rollout import evaluate_tasks, zero_policy
-from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
+from fitrl.transforms.controller import (DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController,
+                                       gains_from_action)
 from fitrl.common.provenance import write_and_print
 from benchmarks import RESULTS
 
@@ -80,8 +81,9 @@ def kfz_of(action: float, fraction: float) -> float:
     """
     if not -1.0 <= action <= 1.0:
         raise ValueError(f"a_Fz = {action:g} is outside [-1, 1]")
-    half = fraction * 0.5 * float(GAIN_HIGH[KFZ] - GAIN_LOW[KFZ])
-    return float(DEFAULT_K_HAT[KFZ]) + action * half
+    a = torch.zeros(len(GAIN_NAMES))
+    a[KFZ] = action
+    return float(gains_from_action(a, DEFAULT_K_HAT, residual_fraction=fraction)[KFZ])
 
 
 def action_for(k_fz: float, fraction: float) -> float:
