@@ -29,7 +29,7 @@ from fitrl.distillation.trainer import dataset_from_buffers, label_with_teacher,
 from fitrl.models.networks import make_actor, network_kwargs
 from fitrl.common.io import write_json_atomic
 from fitrl.common.lock import check_free, hold
-from fitrl.episodes import actor_policy, episode_seed, make_policy_env, policy_tasks, rollout_steps
+from fitrl.episodes import actor_policy, episode_keys, episode_seed, make_policy_env, policy_tasks, rollout_steps
 from fitrl.models.saved_actor import load_actor, save_actor
 from fitrl.training.logs import RunLogger
 from fitrl.transforms.task_encoding import strip_task_encoding
@@ -77,7 +77,7 @@ def _check_teacher(run_dir: Path, meta: dict) -> None:
 def dagger_states(student, teacher, meta: dict, episodes_per_task: int, seed: int) -> dict:
     """Roll the student out on every training subtask; label the visited states with the teachers.
 
-    ``episodes_per_task`` seeded episodes per subtask (trial ``k`` of task ``j``: ``episode_seed(seed, j, k)``),
+    ``episodes_per_task`` seeded episodes per subtask (trial ``k`` of task ``j``: ``episode_seed(seed, episode_keys(tasks)[j], k)``),
     batched in one env and run with :func:`fitrl.episodes.rollout_steps`; every state a slot
     acted on before its episode ended is kept, with its task id.
 
@@ -103,7 +103,8 @@ def dagger_states(student, teacher, meta: dict, episodes_per_task: int, seed: in
     env = make_policy_env(meta, tasks, n, seed=seed, slot_tasks=[j for j in range(len(tasks))
                                                                   for _ in range(episodes_per_task)])
     ids = [j for j in range(len(tasks)) for _ in range(episodes_per_task)]
-    env.base_env.queue_reset(task_id=ids, episode_seed=[episode_seed(seed, j, k) for j in range(len(tasks))
+    keys = episode_keys(tasks)
+    env.base_env.queue_reset(task_id=ids, episode_seed=[episode_seed(seed, keys[j], k) for j in range(len(tasks))
                                                          for k in range(episodes_per_task)])
     num_tasks = int(meta["num_tasks"])
     pol_meta = dict(meta, obs_shape=[meta["obs_shape"][0], meta["obs_shape"][1] - num_tasks])

@@ -38,6 +38,15 @@ class Task:
 
     ``geometry`` overrides fields of :class:`fitrl.envs.config.GeometryConfig` (e.g. ``chamfer=0``
     for a hole without chamfer, ``deform="bulge"`` for a deformed peg).
+
+    ``episode_key`` is the index its evaluation episodes are seeded by
+    (:func:`fitrl.episodes.episode_seed`): T_j of :func:`decompose_fit_range` has ``j - 1``, G_i of
+    :func:`batch_groups` ``i - 1``, a sweep point its position, so a subtask replays the same episodes
+    whether it is evaluated alone (STRL, MDRL, ``fitrl evaluate --tasks T4``) or among all four. ``None``:
+    the task's position in the list it is evaluated in.
+
+        >>> [t.episode_key for t in decompose_fit_range(FitRange(), 4)][1:3]
+        [1, 2]
     """
 
     name: str
@@ -46,9 +55,14 @@ class Task:
     max_offset: float = 0.3e-3  # uniform ±, x and y (m)
     max_tilt_deg: float = 0.5  # uniform ±, three angles
     geometry: dict = field(default_factory=dict)
+    episode_key: int | None = None
 
     def __post_init__(self) -> None:
         check_fit_amount(self.fit)
+        if self.episode_key is not None and (isinstance(self.episode_key, bool)
+                                             or not isinstance(self.episode_key, (int, np.integer))
+                                             or self.episode_key < 0):
+            raise ValueError(f"episode_key {self.episode_key!r} of task {self.name!r}: need an integer >= 0 or None")
         if not 0.0 <= self.max_offset <= 2e-3:
             raise ValueError(f"max_offset {self.max_offset} m outside [0, 2e-3] m")
         if not 0.0 <= self.max_tilt_deg <= 5.0:
@@ -84,7 +98,7 @@ def decompose_fit_range(
         if not lo - 1e-12 <= f <= hi + 1e-12:
             raise ValueError(f"representative fit {f} m of T{j + 1} outside its interval [{lo}, {hi}] m")
         off = largest_clearance_offset if (j == n - 1 and f > 0) else max_offset
-        tasks.append(Task(f"T{j + 1}", f, (lo, hi), off, max_tilt_deg))
+        tasks.append(Task(f"T{j + 1}", f, (lo, hi), off, max_tilt_deg, episode_key=j))
     return tasks
 
 
@@ -155,7 +169,7 @@ def batch_groups(fit_range: FitRange | None = None, seed: int = 2024, sigma: flo
                          "below it (the group beyond the trained range)")
     fits = clear[:2] + [CALIBRATED_GROUP_FITS[g] for g in ("G3", "G4", "G5", "G6", "G7")] + [G8_FIT]
     geos = [{}] * 6 + [{"chamfer": 0.0}, {"deform": "bulge", "deform_size": float(deform_size)}]
-    return [Task(f"G{i + 1}", float(round(f, 9)), None, max_offset, max_tilt_deg, g)
+    return [Task(f"G{i + 1}", float(round(f, 9)), None, max_offset, max_tilt_deg, g, episode_key=i)
             for i, (f, g) in enumerate(zip(fits, geos))]
 
 
@@ -164,4 +178,5 @@ def fit_sweep(low: float = -0.05e-3, high: float = 0.05e-3, points: int = 11, ma
     """Tasks at evenly spaced fit amounts, for the success-vs-fit curve."""
     if points < 2:
         raise ValueError(f"a sweep needs >= 2 points, got {points}")
-    return [Task(f"f{f * 1e3:+.3f}", float(f), None, max_offset, max_tilt_deg) for f in np.linspace(low, high, points)]
+    return [Task(f"f{f * 1e3:+.3f}", float(f), None, max_offset, max_tilt_deg, episode_key=i)
+            for i, f in enumerate(np.linspace(low, high, points))]

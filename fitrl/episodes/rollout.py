@@ -1,7 +1,9 @@
 """Seeded episodes of a policy (paper §4.3–4.4): any method on any task set, trials in parallel envs.
 
 Every method sees the same seeded episodes: trial k of task j always gets the episode seed
-``episode_seed(seed, j, k)``, which fixes the initial misalignment and the per-episode variation.
+``episode_seed(seed, j, k)``, which fixes the initial misalignment and the per-episode variation. j is
+the task's ``episode_key`` (T_j: j − 1, G_i: i − 1; :func:`episode_keys`), so a subtask evaluated alone
+replays the episodes it has among all four.
 
 Per cell (method × task): success rate, mean reward, mean over successful trials of the max
 |F_x|, |F_y|, |F_z| (N) and |M_x|, |M_y|, |M_z| (Nm), mean control steps, and the interference force
@@ -54,6 +56,17 @@ def episode_seed(seed: int, task_index: int, trial: int) -> int:
     BLAKE2b, so every method and every batching replays the same episode)."""
     h = hashlib.blake2b(f"{seed}/{task_index}/{trial}".encode(), digest_size=8).digest()
     return int.from_bytes(h, "little") >> 2
+
+
+def episode_keys(tasks: Sequence[Task]) -> list[int]:
+    """The ``episode_seed`` task index of each of ``tasks``: its ``episode_key``, else its position.
+
+        >>> from fitrl.envs.tasks import FitRange, decompose_fit_range
+        >>> t1, t2, t3, t4 = decompose_fit_range(FitRange())
+        >>> episode_keys([t2, t4]), episode_keys([Task("a", 0.0), Task("b", 1e-5)])
+        ([1, 3], [0, 1])
+    """
+    return [j if t.episode_key is None else int(t.episode_key) for j, t in enumerate(tasks)]
 
 
 @dataclass
@@ -276,6 +289,8 @@ def evaluate_tasks(make_env: Callable[..., object], policy_for: Callable[[object
                    ) -> tuple[list[CellResult], list[EpisodeRecord]]:
     """Run ``trials`` episodes of every task (batched, ≤ ``max_envs`` at once) and summarise per task.
 
+    Trial ``k`` of ``tasks[j]`` is ``episode_seed(seed, episode_keys(tasks)[j], k)``.
+
     ``make_env(tasks, num_envs, slot_tasks)`` builds the env; one batch only holds tasks of one
     geometry variant (MuJoCo's batch needs one model layout), so tasks are grouped by geometry.
     """
@@ -284,6 +299,7 @@ def evaluate_tasks(make_env: Callable[..., object], policy_for: Callable[[object
     by_geometry: dict[tuple, list[int]] = {}
     for j, t in enumerate(tasks):
         by_geometry.setdefault(t.geometry_key, []).append(j)
+    keys = episode_keys(tasks)
     recs: list[EpisodeRecord] = []
     for idx in by_geometry.values():
         jobs = [(j, k) for j in idx for k in range(trials)]
@@ -291,7 +307,7 @@ def evaluate_tasks(make_env: Callable[..., object], policy_for: Callable[[object
             chunk = jobs[start:start + max_envs]
             slots = [j for j, _ in chunk]
             env = make_env(tasks, len(chunk), slots)
-            recs += run_episodes(env, policy_for(env), [episode_seed(seed, j, k) for j, k in chunk],
+            recs += run_episodes(env, policy_for(env), [episode_seed(seed, keys[j], k) for j, k in chunk],
                                  slots, tasks, [k for _, k in chunk], keep_traces)
     cells = []
     for j, t in enumerate(tasks):

@@ -134,8 +134,8 @@ def planned_episodes(cfg, method: str, run_names: Sequence[str]) -> int:
 def evaluate_part(root: str | Path, cfg, method: str, echo: Callable = print) -> dict:
     """Every cell of one method: ``{"subtasks", "groups", "sweep": rows, "traces": {key: array}}``.
 
-    Empty when ``method`` has no run folder in ``root``. Each cell's episodes are seeded by (seed, task
-    index, trial) only, so a method evaluated alone (another process, another order) gives the same
+    Empty when ``method`` has no run folder in ``root``. Each cell's episodes are seeded by (seed, the
+    task's episode key, trial) only (:func:`fitrl.episodes.episode_keys`), so a method evaluated alone (another process, another order) gives the same
     numbers as inside the whole suite. The calls are :func:`part_calls`'.
     """
     root = Path(root)

@@ -22,7 +22,8 @@ class EvalRunner:
     ``{"tasks": {name: {success, reward, steps}}, "mean_success", "mean_reward"}``, plus, with
     ``eval.validation`` cells, ``"validation": {V1: {success, reward, steps, fit_mm, geometry}, …}`` and
     ``"validation_mean_success"`` (``mean_success`` stays the tasks' alone). Validation episodes have their
-    own seeds (``episode_seed(eval.seed, n_tasks + i, k)``); a task-encoded actor is told the subtask of
+    own seeds (``episode_seed(eval.seed, fit.n_subtasks + i, k)``, after the subtasks' keys, so one-subtask
+    runs draw the same ones); a task-encoded actor is told the subtask of
     :func:`fitrl.training.validation.encoded_index`.
     """
 
@@ -51,6 +52,7 @@ class EvalRunner:
     def _validate(self, pol) -> dict[str, dict]:
         e, out = self.cfg.eval, {}
         trials, seed, chunk = int(e.trials), int(e.seed), int(e.max_envs)
+        first = int(self.cfg.fit.n_subtasks)  # the subtasks' episode keys are 0 .. n - 1
         for i, task in enumerate(self.validation):
             if self.setup.task_encoding:
                 tasks, slot = encoded_tasks(task, self.setup.train)
@@ -60,7 +62,7 @@ class EvalRunner:
             for start in range(0, trials, chunk):
                 ks = list(range(start, min(trials, start + chunk)))
                 env = self._validation_env(i, tasks, len(ks), slot)
-                recs += run_episodes(env, pol, [episode_seed(seed, len(self.tasks) + i, k) for k in ks],
+                recs += run_episodes(env, pol, [episode_seed(seed, first + i, k) for k in ks],
                                      [slot] * len(ks), tasks, ks)
             c = summarise(self.setup.method, task, recs)
             out[task.name] = {"success": c.success_rate, "reward": c.mean_reward, "steps": c.mean_steps,
