@@ -32,6 +32,8 @@ def test_bad_input_is_refused_before_any_run_folder_is_made(tmp_path, capsys, ar
     (["--distill", "--sweep-points", "1"], "--sweep-points=1: expected an integer >= 2"),
     (["--sweep-points", "9"], "--sweep-points evaluates the student on the fit sweep: give --distill too"),
     (["--dr"], "--dr compares domain randomisation with the student: give --distill too"),
+    (["--mdrl"], "--mdrl compares MDRL with the student: give --distill too"),
+    (["--distill", "--mdrl", "--which", "final"], "--mdrl with --which='final'"),
     (["--baselines"], "--baselines compares the constant baselines with the student: give --distill too"),
 ])
 def test_sweep_and_dr_options_are_checked_before_any_work(tmp_path, capsys, argv, message):
@@ -165,3 +167,32 @@ def test_every_training_is_planned_before_any_evaluation(tmp_path, monkeypatch):
     trains = [n for n in names if n.startswith("train-")]
     assert sorted(trains) == ["train-0", "train-1", "train-2", "train-dr-0", "train-dr-1", "train-dr-2"]
     assert names[:len(trains)] == trains and len(names) > len(trains)
+
+
+def test_mdrl_runs_get_exactly_the_training_fitrl_run_gives_mdrl():
+    from fitrl.pipeline.config import load_run_config, training_runs
+
+    runs = training_runs(load_run_config("default", ["seed=2"]))
+    assert seeds.mdrl_training("default", [], 2) == {n: runs[n] for n in ("mdrl-T1", "mdrl-T4")}
+    assert all(o[0] == "utd=0.5" for o in seeds.mdrl_training("default", ["utd=0.5"], 1).values())
+
+
+def test_mdrl_is_planned_as_two_trainings_then_one_paired_evaluation(tmp_path, monkeypatch):
+    planned = []
+
+    def plan_only(jobs, **kw):
+        planned.extend(jobs)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(seeds, "run_jobs", plan_only)
+    with pytest.raises(SystemExit):
+        seeds.main(["--config", "tiny", "--seed-list", "4", "--distill", "--groups", "--mdrl",
+                    "--runs-dir", str(tmp_path / "runs"), "--result", "-"])
+    by_name = {j.name: j for j in planned}
+    assert {"train-mdrl-T1-4", "train-mdrl-T4-4", "eval-mdrl-4"} <= set(by_name)
+    train = [str(c) for c in by_name["train-mdrl-T4-4"].argv]
+    assert train[train.index("--run-dir") + 1].endswith("mdrl-seed4/mdrl-T4") and "algo=mdrl" in train
+    assert "task=T4" in train and "seed=4" in train
+    ev = [str(c) for c in by_name["eval-mdrl-4"].argv]
+    assert "--eval-groups" in ev and ev[ev.index("--eval-mdrl") + 1].endswith("mdrl-seed4")
+    assert by_name["eval-mdrl-4"].deps == ("train-mdrl-T1-4", "train-mdrl-T4-4")

@@ -18,6 +18,11 @@ seconds, peak RSS and (Ray) node.
 settings ``fitrl run`` gives it (``configs/run/default.yaml``: ``baselines.dr``, MTRL's env-step
 budget) and evaluates it on the same cells, with PD − DR margins per seed and their spread.
 
+``--mdrl`` trains MDRL per seed as ``fitrl run`` does (``baselines.mdrl``: one policy on T1, one on T4,
+in ``mdrl-seedK/mdrl-T1``, ``mdrl-seedK/mdrl-T4``) and evaluates it as the pipeline does
+(:func:`fitrl.evaluation.suite.evaluate_part`: the T1 policy on T1–T2 and the interference groups, the T4
+policy on T3–T4 and the clearance groups), on the same cells and evaluation seed (Table 3's MDRL row).
+
 ``--baselines`` also evaluates the constant baselines FVFC-CP and FBCC (no training: once, on the
 same cells). ``forces`` (always written) compares the methods' force maxima per seed (paper Tables
 4–5): per method the mean over the T1–T4 cells of the per-episode maxima (successful episodes,
@@ -35,6 +40,7 @@ is reused, so adding seeds re-evaluates only the new ones.
     python -m benchmarks.reproduce.seeds --config default --seeds 5 --jobs 2          # ~1 h per 2 seeds on 2 cores
     python -m benchmarks.reproduce.seeds --config default --seeds 3 --distill --groups   # + the student on G1-G8
     python -m benchmarks.reproduce.seeds --config default --seeds 5 --distill --groups --sweep-points 9 --dr
+    python -m benchmarks.reproduce.seeds --config default --seeds 3 --distill --groups --mdrl --baselines
     python -m benchmarks.reproduce.seeds --config quick --seeds 2 --trials 10 --result -   # a plumbing check
 """
 
@@ -172,6 +178,39 @@ def dr_training(config: str, overrides: list[str], seed: int) -> list[str]:
     return training_runs(cfg)["dr"]
 
 
+def mdrl_training(config: str, overrides: list[str], seed: int) -> dict[str, list[str]]:
+    """``fitrl train`` overrides of seed ``seed``'s MDRL runs, by folder (``mdrl-T1``, ``mdrl-T4``): exactly
+    what ``fitrl run`` gives MDRL (``baselines.mdrl`` of ``configs/run/default.yaml``)."""
+    from fitrl.pipeline.config import load_run_config, training_runs
+
+    cfg = load_run_config("default", [f"seed={seed}", f"train.config={config}", f"train.overrides={list(overrides)!r}",
+                                      "baselines.mdrl.enabled=true"])
+    return {name: o for name, o in training_runs(cfg).items() if name.startswith("mdrl-")}
+
+
+def evaluate_mdrl(root: Path, trials: int, seed: int, out: Path, groups: bool = False) -> dict:
+    """Evaluate the MDRL runs under ``root`` (``mdrl-T1``, ``mdrl-T4``) as ``fitrl run`` does
+    (:func:`fitrl.evaluation.suite.evaluate_part`, the paper's pairing); write ``out`` like
+    :func:`evaluate_one` (``success`` per subtask, ``groups_success``, ``rows``) and return it."""
+    from fitrl.common.io import write_json_atomic
+    from fitrl.evaluation.suite import evaluate_part
+    from fitrl.pipeline.config import load_run_config
+
+    ecfg = load_run_config("default", [f"evaluate.trials={trials}", f"evaluate.seed={seed}",
+                                       f"evaluate.groups={str(bool(groups)).lower()}",
+                                       "evaluate.sweep_points=0"]).evaluate
+    part = evaluate_part(root, ecfg, "mdrl", echo=lambda m: print(m, file=sys.stderr))
+    if not part["subtasks"]:
+        raise ValueError(f"{root}: no MDRL run folder with an actor (mdrl-T1, mdrl-T4)")
+    res = {"run": str(root), "method": "mdrl", **eval_params(trials, seed, "best", groups, 0),
+           "success": {r["task"]: r["success_rate"] for r in part["subtasks"]},
+           "rows": part["subtasks"] + part["groups"]}
+    if groups:
+        res["groups_success"] = {r["group"]: r["success_rate"] for r in part["groups"]}
+    write_json_atomic(out, res)
+    return res
+
+
 def training_record(run: Path) -> dict:
     """What a finished training run says about itself: env steps, wall seconds, the step and training
     score of its best actor (``actor_meta.json``), and every training evaluation's success per task
@@ -211,6 +250,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--dr", action="store_true",
                    help="with --distill: also train domain randomisation per seed (fitrl run's DR settings) and "
                         "evaluate it on the student's cells")
+    p.add_argument("--mdrl", action="store_true",
+                   help="with --distill: also train MDRL per seed (fitrl run's MDRL runs, T1 and T4) and evaluate "
+                        "it as fitrl run does, on the student's cells")
     p.add_argument("--baselines", action="store_true",
                    help="with --distill: also evaluate the constant baselines FVFC-CP and FBCC on the same cells")
     p.add_argument("--target", type=float, default=0.95, help="success rate per subtask counted as met")
@@ -223,6 +265,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--runs-dir", default=str(ROOT / "runs" / "seeds"))
     p.add_argument("--result", default=None, help="output JSON (default benchmarks/results/seeds_<config>.json; -: print only)")
     p.add_argument("--eval-one", nargs=5, metavar=("RUN", "METHOD", "TRIALS", "SEED", "OUT"), help=argparse.SUPPRESS)
+    p.add_argument("--eval-mdrl", nargs=4, metavar=("ROOT", "TRIALS", "SEED", "OUT"), help=argparse.SUPPRESS)
     p.add_argument("--eval-groups", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--eval-sweep", type=int, default=0, help=argparse.SUPPRESS)
     p.add_argument("overrides", nargs="*", metavar="key=value", help="training config overrides for every seed")
@@ -231,6 +274,10 @@ def main(argv: list[str] | None = None) -> int:
         run, method, trials, seed, out = args.eval_one
         evaluate_one(Path(run), method, int(trials), int(seed), args.which, Path(out), groups=args.eval_groups,
                      sweep_points=args.eval_sweep)
+        return 0
+    if args.eval_mdrl:  # a job of this script: MDRL's evaluation in its own process
+        root, trials, seed, out = args.eval_mdrl
+        evaluate_mdrl(Path(root), int(trials), int(seed), Path(out), groups=args.eval_groups)
         return 0
     try:
         if args.seed_list:
@@ -258,10 +305,16 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--baselines compares the constant baselines with the student: give --distill too")
         if args.dr and not args.distill:
             raise ValueError("--dr compares domain randomisation with the student: give --distill too")
+        if args.mdrl and not args.distill:
+            raise ValueError("--mdrl compares MDRL with the student: give --distill too")
+        if args.mdrl and args.which != "best":
+            raise ValueError(f"--mdrl with --which={args.which!r}: MDRL is evaluated as fitrl run does, on its best "
+                             "actors (--which best)")
         from fitrl.training.config import load_config, validate_config
 
         validate_config(load_config(args.config, list(args.overrides)))  # a typo fails before any work
         dr_overrides = {k: dr_training(args.config, list(args.overrides), k) for k in seeds} if args.dr else {}
+        mdrl_overrides = {k: mdrl_training(args.config, list(args.overrides), k) for k in seeds} if args.mdrl else {}
     except (ValueError, ImportError) as e:
         print(f"seeds.py: error: {e}", file=sys.stderr)
         return 2
@@ -303,6 +356,18 @@ def main(argv: list[str] | None = None) -> int:
             jobs += [dr] if dr else []
             add_eval(f"eval-dr{tag}-{k}", dr_run, "dr", args.which, root / f"eval-dr{tag}-{k}.json",
                      (dr.name,) if dr else (), args.groups, args.sweep_points)
+        if args.mdrl:
+            mdrl_root = root / f"mdrl-seed{k}"
+            mdrl_jobs = [_train_job(f"train-{name}-{k}", mdrl_root / name, args.config, o, root / f"train-{name}-{k}.log")
+                         for name, o in mdrl_overrides[k].items()]
+            jobs += [j for j in mdrl_jobs if j]
+            out, params = root / f"eval-mdrl-{k}.json", eval_params(args.trials, args.eval_seed, "best", args.groups, 0)
+            mdrl_deps = tuple(j.name for j in mdrl_jobs if j)
+            if mdrl_deps or not all(reusable(out, params, mdrl_root / name) for name in mdrl_overrides[k]):
+                jobs.append(Job(f"eval-mdrl-{k}", _py("-m", MODULE, *(["--eval-groups"] if args.groups else []),
+                                                      "--eval-mdrl", str(mdrl_root), str(args.trials),
+                                                      str(args.eval_seed), str(out)),
+                                deps=mdrl_deps, log=root / f"eval-mdrl-{k}.log"))
     if args.baselines:  # constant gains: one evaluation each, on the first seed's student cells
         first = root / f"seed{seeds[0]}" / student_dir
         distill_first = f"distill{tag}-{seeds[0]}"
@@ -351,6 +416,15 @@ def main(argv: list[str] | None = None) -> int:
             name: margins({k: st[k][key] for k in seeds}, {k: dr[k][key] for k in seeds})
             for name, key, on in (("groups", "groups_success", args.groups),
                                   ("sweep", "sweep_success", args.sweep_points)) if on}
+    if args.mdrl:
+        mdrl = {k: read(f"eval-mdrl-{k}.json") for k in seeds}
+        result["mdrl_training"] = {str(k): mdrl_overrides[k] for k in seeds}  # fitrl train overrides per run
+        add_part("mdrl", {k: mdrl[k]["success"] for k in seeds})
+        if args.groups:
+            add_part("mdrl_groups", {k: mdrl[k]["groups_success"] for k in seeds})
+        for k in seeds:
+            result["seeds"][str(k)]["mdrl_runs"] = {name: training_record(root / f"mdrl-seed{k}" / name)
+                                                    for name in mdrl_overrides[k]}
     # force maxima per method and seed over T1-T4 (paper Tables 4-5)
     cells = sorted(teacher[seeds[0]])
     evals = {k: {"fvfc-mtrl": read(f"eval{tag}-{k}.json")} for k in seeds}
@@ -359,6 +433,8 @@ def main(argv: list[str] | None = None) -> int:
             evals[k]["fvfc-mtrl-pd"] = st[k]
         if args.dr:
             evals[k]["dr"] = dr[k]
+        if args.mdrl:
+            evals[k]["mdrl"] = mdrl[k]
     const = {m: read(f"eval-{m}.json") for m in CONSTANT_BASELINES} if args.baselines else {}
     if args.baselines:
         result["baselines"] = {m: const[m]["success"] for m in CONSTANT_BASELINES}
