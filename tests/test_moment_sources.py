@@ -24,18 +24,19 @@ def test_fvfc_cp_moment_peaks_at_the_landing():
 
 
 def test_in_the_calibrated_cell_a_softer_landing_lowers_the_moment_maxima():
-    """k_F,z 1.7e-5 until 0.9 mm against k̂'s 8.2e-6 on T3 (8 episodes, seed 1): moments 0.0023 vs 0.0037 N·m (−38 %),
-    F_z 0.79 vs 1.38 N; success 7 and 8 of 8. The landings on the top face are what a soft landing softens (in the
-    first calibrated cell, with no such landings, it left the maxima within 3 %; in realistic-v0 it cut the moments
-    by 16-26 %, moment_sources.json)."""
+    """k_F,z 1.7e-5 until 0.9 mm against k̂'s 8.2e-6 on T3's own episodes (24, seed 1): moments 0.0028 vs 0.0033 N·m
+    (−14 %), F_z 1.02 vs 1.33 N (−24 %); success 21 and 22 of 24. The landings on the top face are what a soft landing
+    softens (in the first calibrated cell, with no such landings, it left the maxima within 3 %; in realistic-v0 it
+    cut the moments by 16-26 %, moment_sources.json). On 8 episodes the cut was −20 % (moments) and −29 % (F_z); on
+    T1's episodes, which a one-task list replayed before episodes were keyed by the task, −38 %."""
     var = VariationConfig.realistic()
-    stiff = ms.cell_rows(ms.constant_env("constant", ms.DEFAULT_K_HAT, var, 1), ms.zero_for, TASKS[T3:T3 + 1], 8,
+    stiff = ms.cell_rows(ms.constant_env("constant", ms.DEFAULT_K_HAT, var, 1), ms.zero_for, TASKS[T3:T3 + 1], 24,
                          1, "fvfc-cp")
     soft = ms.cell_rows(ms.constant_env("fvfc", ms.DEFAULT_K_HAT, var, 1, 1.0), ms.landing_policy(1.0, 1.7e-5, 0.9),
-                        TASKS[T3:T3 + 1], 8, 1, "landing")
+                        TASKS[T3:T3 + 1], 24, 1, "landing")
     assert soft["per_task"]["T3"]["success"] >= 0.75 and stiff["per_task"]["T3"]["success"] >= 0.75
-    assert soft["forces"]["moment_nm"] < 0.8 * stiff["forces"]["moment_nm"]
-    assert soft["forces"]["axial_n"] < 0.8 * stiff["forces"]["axial_n"]
+    assert soft["forces"]["moment_nm"] < 0.9 * stiff["forces"]["moment_nm"]
+    assert soft["forces"]["axial_n"] < 0.85 * stiff["forces"]["axial_n"]
 
 
 @pytest.mark.parametrize("argv, message", [
