@@ -59,3 +59,21 @@ def test_other_default_runs_side_by_side(tmp_path: Path) -> None:
     shutil.copy(RESULTS / results_doc.DEFAULT_RUN, tmp_path / "default_run_smooth_l1.json")
     page = results_doc.render(tmp_path).split("## Every default-run result", 1)[1].split("\n## ", 1)[0]
     assert page.count("| `benchmarks/results/default_run") == 2 and "default_run_smooth_l1.json" in page
+
+
+def test_table3_over_seeds_checks_the_papers_order(tmp_path: Path) -> None:
+    """The Table 3 section reads every method's success from the seeds JSON and says whether the paper's order
+    FBCC < MDRL < FVFC-CP < FVFC-MTRL <= PD holds on the means (measured: it does not)."""
+    for name in (results_doc.DEFAULT_RUN, results_doc.SEED_TABLE, results_doc.TABLE3_SEEDS):
+        shutil.copy(RESULTS / name, tmp_path / name)
+    assert "**does not hold**" in results_doc.render(tmp_path)
+    d = json.loads((tmp_path / results_doc.TABLE3_SEEDS).read_text())
+    order = {"fbcc": 0.1, "fvfc-cp": 0.5}
+    d["baselines"] = {m: {t: v for t in ("T1", "T2", "T3", "T4")} for m, v in order.items()}
+    for k, r in d["seeds"].items():
+        r["mdrl"] = {t: 0.3 for t in ("T1", "T2", "T3", "T4")}
+        r["teacher"] = {t: 0.7 for t in ("T1", "T2", "T3", "T4")}
+        r["student"] = {t: 0.9 for t in ("T1", "T2", "T3", "T4")}
+    (tmp_path / results_doc.TABLE3_SEEDS).write_text(json.dumps(d))
+    page = results_doc.render(tmp_path).split("## Table 3 over seeds", 1)[1].split("\n## ", 1)[0]
+    assert "**holds**" in page and "| MDRL | 30 % | 30 % | 30 % | 30 % | 30 % |" in page

@@ -3,8 +3,9 @@
 Tables: the default run (``default_run.json``: success per method beside the paper's Table 3 mean,
 control steps, wall-clock and memory per stage), other default-run results side by side, the seed table
 (``seeds_default_l2.json``: per seed teacher, student, groups, fit sweep, DR, PD − DR, forces), every
-seed table side by side (``seeds_*.json``), the refit cell's default and robust recipes per seed
-(``RECIPES``), the robust recipe's robustness grid (``ROBUSTNESS``), and the observed-depth oracle schedule
+seed table side by side (``seeds_*.json``), Table 3 over seeds in the refit cell (``TABLE3_SEEDS``), the
+refit cell's default and robust recipes per seed (``RECIPES``), the robust recipe end to end
+(``ROBUST_RUN``), the robust recipe's robustness grid (``ROBUSTNESS``), and the observed-depth oracle schedule
 (``oracle_schedule_observed*_switch*.json``, ``ORACLE_REFIT``). Each table names its file and the commit
 and date of that file's ``provenance``. ``tests/test_results_doc.py`` checks that the committed page is what this writes.
 
@@ -349,6 +350,84 @@ def calibration(results: Path) -> list[str]:
     return out
 
 
+ROBUST_RUN = "robust_run.json"
+TABLE3_SEEDS = "seeds_calibrated_mdrl.json"
+#: Table 3's order (paper §4.3) and where each method's success sits in ``TABLE3_SEEDS``
+TABLE3_ORDER = (("fbcc", "FBCC"), ("mdrl", "MDRL"), ("fvfc-cp", "FVFC-CP"), ("fvfc-mtrl", "FVFC-MTRL"),
+                ("fvfc-mtrl-pd", "FVFC-MTRL-PD"))
+
+
+def robust_run(results: Path) -> list[str]:
+    """``fitrl run --config robust`` end to end (``ROBUST_RUN``): wall-clock, success per method, stages.
+    Nothing when the file is absent."""
+    if not (results / ROBUST_RUN).is_file():
+        return []
+    d = _load(results, ROBUST_RUN)
+    sub, groups, p = d["subtasks"], d["groups"], d["provenance"]
+    out = ["## The robust recipe end to end (`fitrl run --config robust`)", "",
+           f"{source(ROBUST_RUN, d)}: `{p['command']}`; {p['cores']['usable']} cores. {d['trials_per_cell']} "
+           f"trials per cell, evaluation seed {d['eval_seed']}. One run is one seed.", "",
+           f"Wall-clock **{d['wall_clock_s'] / 60:.1f} min** at {d['cpu_percent']:.0f} % CPU, peak RSS "
+           f"{d['peak_rss_mib_children']:.0f} MiB.", ""]
+    rows = []
+    for key, label in METHODS:
+        if key not in sub:
+            continue
+        g = groups.get(key)
+        rows.append([label, *(pct(sub[key][t]["success_rate"]) for t in SUBTASKS),
+                     pct(g["mean_success"]) if g else "–",
+                     *((pct(g["cells"][x]["success_rate"]) if g else "–") for x in ("G6", "G7", "G8"))])
+    out += table(["method", *SUBTASKS, "G1–G8 mean", "G6", "G7", "G8"], rows)
+    out += table(["stage", "seconds", "peak RSS (MiB)"],
+                 [[k, f"{s['seconds']:.1f}", f"{s['peak_rss_mib']:.0f}"] for k, s in d["stages"].items()])
+    return out
+
+
+def table3_seeds(results: Path) -> list[str]:
+    """Table 3 over seeds in the refit cell (``TABLE3_SEEDS``): every method's success per subtask (the mean
+    over seeds and the range; the constant baselines are one evaluation), beside the paper's mean, and
+    whether the paper's order holds on the means. Nothing when the file is absent."""
+    if not (results / TABLE3_SEEDS).is_file():
+        return []
+    d = _load(results, TABLE3_SEEDS)
+    seeds, p = d["seeds"], d["provenance"]
+    per = {"fvfc-mtrl": {s: r["teacher"] for s, r in seeds.items()},
+           "fvfc-mtrl-pd": {s: r["student"] for s, r in seeds.items()},
+           "mdrl": {s: r["mdrl"] for s, r in seeds.items()}}
+    per |= {m: {"–": d["baselines"][m]} for m in ("fbcc", "fvfc-cp")}
+    out = ["## Table 3 over seeds in the refit cell", "",
+           f"{source(TABLE3_SEEDS, d)}: `{p['command']}`. {d['trials_per_task']} episodes per cell, evaluation "
+           f"seed {d['eval_seed']}; learned methods on {len(seeds)} seeds (the constant gains are one evaluation). "
+           "Per subtask the mean over seeds, then the lowest and highest seed's T1–T4 mean.", ""]
+    rows, means = [], {}
+    for key, label in TABLE3_ORDER:
+        runs = per[key]
+        cell = {t: sum(r[t] for r in runs.values()) / len(runs) for t in SUBTASKS}
+        seed_means = [sum(r[t] for t in SUBTASKS) / len(SUBTASKS) for r in runs.values()]
+        means[key] = sum(cell.values()) / len(SUBTASKS)
+        rows.append([label, *(pct(cell[t]) for t in SUBTASKS), pct(means[key]),
+                     _span(seed_means) if len(runs) > 1 else "one evaluation", f"{TABLE3[key][4][1]:g} %"])
+    out += table(["method", *SUBTASKS, "T1–T4 mean", "seed means", "paper T1–T4 mean"], rows)
+    order = [k for k, _ in TABLE3_ORDER]
+    holds = all(means[a] < means[b] for a, b in zip(order[:3], order[1:4])) and means[order[3]] <= means[order[4]]
+    out += [f"The paper's order FBCC < MDRL < FVFC-CP < FVFC-MTRL ≤ FVFC-MTRL-PD on these means: "
+            f"**{'holds' if holds else 'does not hold'}**.", ""]
+    if "mdrl_groups" in d:
+        out += table(["G1–G8 (mean over seeds)", *GROUPS],
+                     [[label, *(pct(d[part]["mean"][g]) for g in GROUPS)]
+                      for part, label in (("mdrl_groups", "MDRL"), ("student_groups", "FVFC-MTRL-PD"))])
+    f = d["forces"]["per_seed"]
+    out += [f"Force maxima ({d['forces']['metric']}), mean over seeds:", ""]
+    rows = []
+    for key, label in TABLE3_ORDER:
+        vals = {k: [f[s][key][k] for s in f if key in f[s] and f[s][key][k] is not None]
+                for k, _ in FORCE_KEYS}
+        rows.append([label, *((f"{sum(v) / len(v):.4f}" if k == "moment_nm" else f"{sum(v) / len(v):.3f}")
+                              if v else "–" for k, v in vals.items())])
+    out += table(["method", *(lab for _, lab in FORCE_KEYS)], rows)
+    return out
+
+
 def render(results: Path = RESULTS) -> str:
     """The whole page, from the JSONs in ``results``."""
     lines = ["# Results", "",
@@ -359,7 +438,8 @@ def render(results: Path = RESULTS) -> str:
              "episodes that reach the success depth; the groups G1–G8 are the paper's Table 6 batches; the fit "
              "sweep plays fits over [−0.04, +0.04] mm. Commands are quoted as each file recorded them (the scripts now run "
              "as `python -m benchmarks.<kind>.<name>`). What was tried and why: `docs/learning.md`.", ""]
-    for part in (default_run, calibration, default_runs, seed_table, seed_tables, recipes, robustness_grid, oracle):
+    for part in (default_run, calibration, default_runs, table3_seeds, seed_table, seed_tables, recipes, robust_run,
+                 robustness_grid, oracle):
         lines += part(results)
     return "\n".join(lines).rstrip("\n") + "\n"
 
