@@ -5,6 +5,20 @@ import pytest
 from benchmarks.reproduce import seeds
 
 
+def planned_jobs(monkeypatch, argv: list[str]) -> list:
+    """The jobs ``seeds.main(argv)`` plans, stopped before any runs (and before the results are read)."""
+    planned = []
+
+    def plan_only(jobs, **kw):
+        planned.extend(jobs)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(seeds, "run_jobs", plan_only)
+    with pytest.raises(SystemExit):
+        seeds.main(argv)
+    return planned
+
+
 def test_summary_counts_seeds_meeting_the_target_on_every_task():
     per = {0: {"T1": 0.96, "T2": 1.0}, 1: {"T1": 0.90, "T2": 0.99}, 2: {"T1": 0.95, "T2": 0.95}}
     s = seeds.summarise(per, 0.95)
@@ -131,16 +145,8 @@ def test_training_record_reads_the_best_step_and_every_training_evaluation(tmp_p
 @pytest.mark.parametrize("which, tag", [("best", ""), ("final", "-final")])
 def test_the_final_actor_gets_files_of_its_own(tmp_path, monkeypatch, which, tag):
     """--which final evaluates and distils the last actor into its own files, beside best's."""
-    planned = []
-
-    def plan_only(jobs, **kw):
-        planned.extend(jobs)
-        raise SystemExit(0)  # stop before the results are read
-
-    monkeypatch.setattr(seeds, "run_jobs", plan_only)
-    with pytest.raises(SystemExit):
-        seeds.main(["--config", "tiny", "--seed-list", "3", "--distill", "--which", which,
-                    "--runs-dir", str(tmp_path / "runs"), "--result", "-"])
+    planned = planned_jobs(monkeypatch, ["--config", "tiny", "--seed-list", "3", "--distill", "--which", which,
+                                         "--runs-dir", str(tmp_path / "runs"), "--result", "-"])
     by_name = {j.name: j for j in planned}
     assert sorted(by_name) == sorted(["train-3", f"eval{tag}-3", f"distill{tag}-3", f"eval-student{tag}-3"])
     distill = [str(c) for c in by_name[f"distill{tag}-3"].argv]
@@ -153,16 +159,8 @@ def test_the_final_actor_gets_files_of_its_own(tmp_path, monkeypatch, which, tag
 def test_every_training_is_planned_before_any_evaluation(tmp_path, monkeypatch):
     """The runner starts the first ready job in list order, so the trainings (the longest jobs, each the head of
     its seed's chain) come first: a third seed's training does not wait behind the first two seeds' evaluations."""
-    planned = []
-
-    def plan_only(jobs, **kw):
-        planned.extend(jobs)
-        raise SystemExit(0)
-
-    monkeypatch.setattr(seeds, "run_jobs", plan_only)
-    with pytest.raises(SystemExit):
-        seeds.main(["--config", "tiny", "--seeds", "3", "--distill", "--dr", "--runs-dir", str(tmp_path / "runs"),
-                    "--result", "-"])
+    planned = planned_jobs(monkeypatch, ["--config", "tiny", "--seeds", "3", "--distill", "--dr",
+                                         "--runs-dir", str(tmp_path / "runs"), "--result", "-"])
     names = [j.name for j in planned]
     trains = [n for n in names if n.startswith("train-")]
     assert sorted(trains) == ["train-0", "train-1", "train-2", "train-dr-0", "train-dr-1", "train-dr-2"]
@@ -178,16 +176,8 @@ def test_mdrl_runs_get_exactly_the_training_fitrl_run_gives_mdrl():
 
 
 def test_mdrl_is_planned_as_two_trainings_then_one_paired_evaluation(tmp_path, monkeypatch):
-    planned = []
-
-    def plan_only(jobs, **kw):
-        planned.extend(jobs)
-        raise SystemExit(0)
-
-    monkeypatch.setattr(seeds, "run_jobs", plan_only)
-    with pytest.raises(SystemExit):
-        seeds.main(["--config", "tiny", "--seed-list", "4", "--distill", "--groups", "--mdrl",
-                    "--runs-dir", str(tmp_path / "runs"), "--result", "-"])
+    planned = planned_jobs(monkeypatch, ["--config", "tiny", "--seed-list", "4", "--distill", "--groups", "--mdrl",
+                                         "--runs-dir", str(tmp_path / "runs"), "--result", "-"])
     by_name = {j.name: j for j in planned}
     assert {"train-mdrl-T1-4", "train-mdrl-T4-4", "eval-mdrl-4"} <= set(by_name)
     train = [str(c) for c in by_name["train-mdrl-T4-4"].argv]

@@ -82,26 +82,34 @@ def _span(values: Sequence[float]) -> str:
     return f"{100 * min(values):.0f}–{100 * max(values):.0f} %" if values else "–"
 
 
+def _run_header(title: str, name: str, d: dict[str, Any], detail: str) -> list[str]:
+    """A ``fitrl run`` result's heading, citation, command and cores (then ``detail``), and its wall-clock."""
+    p = d["provenance"]
+    return [title, "", f"{source(name, d)}: `{p['command']}`; {p['cores']['usable']} cores{detail}", "",
+            f"Wall-clock **{d['wall_clock_s'] / 60:.1f} min** at {d['cpu_percent']:.0f} % CPU, peak RSS "
+            f"{d['peak_rss_mib_children']:.0f} MiB.", ""]
+
+
+def _success_row(d: dict[str, Any], key: str, label: str, groups: Sequence[str]) -> list[str]:
+    """``label``, the method's success per subtask, its G1–G8 mean and the ``groups``' success (``–`` without)."""
+    g = d["groups"].get(key)
+    return [label, *(pct(d["subtasks"][key][t]["success_rate"]) for t in SUBTASKS),
+            pct(g["mean_success"]) if g else "–", *((pct(g["cells"][x]["success_rate"]) if g else "–") for x in groups)]
+
+
 def default_run(results: Path) -> list[str]:
     d = _load(results, DEFAULT_RUN)
-    sub, groups, p = d["subtasks"], d["groups"], d["provenance"]
-    out = ["## The default run (`make run`)", "",
-           f"{source(DEFAULT_RUN, d)}: `{p['command']}`; {p['cores']['usable']} cores, torch {p['torch']}, "
-           f"torchrl {p['torchrl']}, MuJoCo {p['mujoco']}. Config `{d['config']}`"
-           f"{' ' + ' '.join(d['overrides']) if d['overrides'] else ''}; {d['trials_per_cell']} trials per cell, "
-           f"{d['variation']} variation, evaluation seed {d['eval_seed']}. One run is one seed.", "",
-           f"Wall-clock **{d['wall_clock_s'] / 60:.1f} min** at {d['cpu_percent']:.0f} % CPU, peak RSS "
-           f"{d['peak_rss_mib_children']:.0f} MiB.", ""]
-    rows = []
-    for key, label in METHODS:
-        g = groups.get(key)
-        rows.append([label, *(pct(sub[key][t]["success_rate"]) for t in SUBTASKS),
-                     pct(g["mean_success"]) if g else "–", pct(g["cells"]["G7"]["success_rate"]) if g else "–",
-                     f"{TABLE3[key][4][1]:g} %" if key in TABLE3 else "–"])
+    sub, p = d["subtasks"], d["provenance"]
+    out = _run_header("## The default run (`make run`)", DEFAULT_RUN, d,
+                      f", torch {p['torch']}, torchrl {p['torchrl']}, MuJoCo {p['mujoco']}. Config `{d['config']}`"
+                      f"{' ' + ' '.join(d['overrides']) if d['overrides'] else ''}; {d['trials_per_cell']} trials per "
+                      f"cell, {d['variation']} variation, evaluation seed {d['eval_seed']}. One run is one seed.")
+    rows = [[*_success_row(d, key, label, ["G7"]), f"{TABLE3[key][4][1]:g} %" if key in TABLE3 else "–"]
+            for key, label in METHODS]
     out += ["Success rate per subtask (E1–E4 = T1–T4), over the Table 6 groups, and the paper's real-robot "
             "Table 3 mean:", ""]
     out += table(["method", *SUBTASKS, "G1–G8 mean", "G7 (no chamfer)", "paper T1–T4 mean"], rows)
-    pd = groups["fvfc-mtrl-pd"]["cells"]
+    pd = d["groups"]["fvfc-mtrl-pd"]["cells"]
     out += ["The student per group, and its mean control steps per subtask:", ""]
     out += table(["", *GROUPS], [["FVFC-MTRL-PD", *(pct(pd[g]["success_rate"]) for g in GROUPS)]])
     out += table(["", *SUBTASKS], [["mean steps", *(f"{sub['fvfc-mtrl-pd'][t]['mean_steps']:.1f}" for t in SUBTASKS)]])
@@ -363,20 +371,9 @@ def robust_run(results: Path) -> list[str]:
     if not (results / ROBUST_RUN).is_file():
         return []
     d = _load(results, ROBUST_RUN)
-    sub, groups, p = d["subtasks"], d["groups"], d["provenance"]
-    out = ["## The robust recipe end to end (`fitrl run --config robust`)", "",
-           f"{source(ROBUST_RUN, d)}: `{p['command']}`; {p['cores']['usable']} cores. {d['trials_per_cell']} "
-           f"trials per cell, evaluation seed {d['eval_seed']}. One run is one seed.", "",
-           f"Wall-clock **{d['wall_clock_s'] / 60:.1f} min** at {d['cpu_percent']:.0f} % CPU, peak RSS "
-           f"{d['peak_rss_mib_children']:.0f} MiB.", ""]
-    rows = []
-    for key, label in METHODS:
-        if key not in sub:
-            continue
-        g = groups.get(key)
-        rows.append([label, *(pct(sub[key][t]["success_rate"]) for t in SUBTASKS),
-                     pct(g["mean_success"]) if g else "–",
-                     *((pct(g["cells"][x]["success_rate"]) if g else "–") for x in ("G6", "G7", "G8"))])
+    out = _run_header("## The robust recipe end to end (`fitrl run --config robust`)", ROBUST_RUN, d,
+                      f". {d['trials_per_cell']} trials per cell, evaluation seed {d['eval_seed']}. One run is one seed.")
+    rows = [_success_row(d, key, label, ["G6", "G7", "G8"]) for key, label in METHODS if key in d["subtasks"]]
     out += table(["method", *SUBTASKS, "G1–G8 mean", "G6", "G7", "G8"], rows)
     out += table(["stage", "seconds", "peak RSS (MiB)"],
                  [[k, f"{s['seconds']:.1f}", f"{s['peak_rss_mib']:.0f}"] for k, s in d["stages"].items()])

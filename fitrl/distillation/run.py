@@ -77,7 +77,8 @@ def _check_teacher(run_dir: Path, meta: dict) -> None:
 def dagger_states(student, teacher, meta: dict, episodes_per_task: int, seed: int) -> dict:
     """Roll the student out on every training subtask; label the visited states with the teachers.
 
-    ``episodes_per_task`` seeded episodes per subtask (trial ``k`` of task ``j``: ``episode_seed(seed, episode_keys(tasks)[j], k)``),
+    ``episodes_per_task`` seeded episodes per subtask (trial ``k`` of task ``j``:
+    ``episode_seed(seed, episode_keys(tasks)[j], k)``),
     batched in one env and run with :func:`fitrl.episodes.rollout_steps`; every state a slot
     acted on before its episode ended is kept, with its task id.
 

@@ -135,8 +135,9 @@ def evaluate_part(root: str | Path, cfg, method: str, echo: Callable = print) ->
     """Every cell of one method: ``{"subtasks", "groups", "sweep": rows, "traces": {key: array}}``.
 
     Empty when ``method`` has no run folder in ``root``. Each cell's episodes are seeded by (seed, the
-    task's episode key, trial) only (:func:`fitrl.episodes.episode_keys`), so a method evaluated alone (another process, another order) gives the same
-    numbers as inside the whole suite. The calls are :func:`part_calls`'.
+    task's episode key, trial) only (:func:`fitrl.episodes.episode_keys`), so a method evaluated alone
+    (another process, another order) gives the same numbers as inside the whole suite. The calls are
+    :func:`part_calls`'.
     """
     root = Path(root)
     runs = available_runs(root)
