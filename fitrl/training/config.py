@@ -54,7 +54,7 @@ from fitrl.envs.cells import CELL_NAMES, cell_sim_config, cell_values, cell_vari
 from fitrl.envs.variation import FACTORS
 from fitrl.models.networks import NETWORK_PRESETS
 from fitrl.transforms.controller import ACTION_MAPS, check_gains
-from fitrl.transforms.mdrl import MDRL_CONTROLLERS
+from fitrl.transforms.mdrl import CONTROLLER_LAWS, MDRL_CONTROLLERS
 
 __all__ = [
     "ADAM_KERNELS",
@@ -147,6 +147,7 @@ class RewardSchema:  # beyond Eq. 15 (fitrl.envs.margin); margin_start's range: 
 
 @dataclass
 class ControllerSchema:
+    law: Literal[tuple(CONTROLLER_LAWS)] = MISSING  # type: ignore[valid-type]  # fvfc | fbcc (fitrl.transforms.mdrl)
     k_hat: Optional[List[Number]] = MISSING
     action_map: Literal[ACTION_MAPS] = MISSING  # type: ignore[valid-type]
     residual_fraction: Number = ranged(0.0, 1.0, open_lo=True)
@@ -447,8 +448,14 @@ def _check_rules(cfg: DictConfig) -> None:
         check_margin(float(cfg.reward.margin_weight), float(cfg.reward.margin_start))
     except ValueError as e:
         raise ConfigError(f"reward.{e}") from None
+    if cfg.controller.law == "fbcc" and cfg.algo == "mdrl":
+        raise ConfigError("controller.law='fbcc' applies to mtsac, sac and dr; algo=mdrl picks its law with "
+                          "mdrl.controller (fbcc is its default): leave controller.law=fvfc")
     k_hat = cfg.controller.k_hat
     if k_hat is not None:
+        if cfg.controller.law == "fbcc":
+            raise ConfigError("controller.k_hat sets FVFC gains, which controller.law='fbcc' does not use (it "
+                              "learns around FBCC's tuned gains, configs/gains/fbcc.yaml): leave controller.k_hat=null")
         if len(k_hat) != 10:
             raise ConfigError(f"controller.k_hat={list(k_hat)!r}: expected 10 gains or null")
         try:

@@ -105,12 +105,15 @@ def controller_settings(cfg: DictConfig, setup: TaskSetup) -> dict:
     """Plain-python controller settings (also stored in ``actor_meta.json``)."""
     k_hat = DEFAULT_K_HAT if cfg.controller.k_hat is None else torch.tensor(list(cfg.controller.k_hat))
     mdrl = str(cfg.mdrl.controller) if cfg.algo == "mdrl" else None
-    spec = method_spec(setup.method, k_hat=k_hat, **({"mdrl_controller": mdrl} if mdrl else {}))
+    law = "fvfc" if mdrl else str(cfg.controller.law)
+    spec = method_spec(setup.method, k_hat=k_hat, law=law, **({"mdrl_controller": mdrl} if mdrl else {}))
     out = {"mode": spec.controller_mode, "k_hat": [float(str(np.float32(x))) for x in spec.k_hat.tolist()],
            "action_map": str(cfg.controller.action_map),
            "residual_fraction": float(cfg.controller.residual_fraction)}
     if mdrl:  # which law MDRL learned on (the mode says it too; old runs have neither key: fvfc_kv0)
         out["mdrl_controller"] = mdrl
+    elif law != "fvfc":  # beyond the paper: MTRL / STRL / DR on FBCC's gains (runs without the key: fvfc)
+        out["law"] = law
     return out
 
 

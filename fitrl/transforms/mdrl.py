@@ -40,13 +40,24 @@ from tensordict import TensorDictBase
 from fitrl.transforms.gains import ACTION_MAPS, DEFAULT_RESIDUAL_FRACTION, GAIN_HIGH, GAIN_LOW
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_HIGH, FBCC_LOW, FBCCController
 
-__all__ = ["FBCC_RL_MODE", "FBCCGainController", "MDRL_CONTROLLERS", "check_mdrl_controller",
+__all__ = ["CONTROLLER_LAWS", "FBCC_RL_MODE", "FBCCGainController", "MDRL_CONTROLLERS", "check_controller_law",
+           "check_mdrl_controller",
            "fbcc_gains_from_action", "mdrl_controller_of", "state_gains"]
 
 #: Controller mode (``actor_meta.json``'s ``controller.mode``) of MDRL on FBCC's gains.
 FBCC_RL_MODE = "fbcc_rl"
 #: ``mdrl.controller`` → controller mode: FBCC's gains (after [16]) or the FVFC with k_V = 0.
 MDRL_CONTROLLERS = {"fbcc": FBCC_RL_MODE, "fvfc_kv0": "mdrl"}
+#: ``controller.law`` → controller mode of the other learned methods (MTRL, STRL, DR): the FVFC (Eqs. 7–9,
+#: the paper) or, beyond the paper, the same residual on FBCC's gains (this module's controller).
+CONTROLLER_LAWS = {"fvfc": "fvfc", "fbcc": FBCC_RL_MODE}
+
+
+def check_controller_law(name: str, key: str = "controller.law") -> str:
+    """``name`` if it is one of :data:`CONTROLLER_LAWS`, else a one-line ValueError naming ``key``."""
+    if name not in CONTROLLER_LAWS:
+        raise ValueError(f"{key}={name!r}: expected one of {', '.join(CONTROLLER_LAWS)}")
+    return name
 
 
 def check_mdrl_controller(name: str, key: str = "mdrl.controller") -> str:

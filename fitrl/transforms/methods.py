@@ -23,7 +23,7 @@ from fitrl.common.paths import config_dir as _config_dir
 
 from fitrl.transforms.controller import DEFAULT_K_HAT, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, check_fbcc_gains
-from fitrl.transforms.mdrl import MDRL_CONTROLLERS, check_mdrl_controller
+from fitrl.transforms.mdrl import CONTROLLER_LAWS, MDRL_CONTROLLERS, check_controller_law, check_mdrl_controller
 
 CONSTANT_METHODS = ("fvfc-cp", "fbcc")
 LEARNED_METHODS = ("mdrl", "fvfc-strl", "fvfc-mtrl", "fvfc-mtrl-pd", "dr")
@@ -76,15 +76,30 @@ def tuned_gains(baseline: str) -> torch.Tensor:
 
 
 def method_spec(name: str, k_hat: torch.Tensor | None = None, fbcc_gains: torch.Tensor | None = None,
-                mdrl_controller: str = "fbcc") -> MethodSpec:
+                mdrl_controller: str = "fbcc", law: str = "fvfc") -> MethodSpec:
     """The recipe of method ``name``; ``fbcc`` reads its tuned gains file unless ``fbcc_gains`` is given.
 
     ``mdrl_controller`` (:data:`~fitrl.transforms.mdrl.MDRL_CONTROLLERS`, read for ``mdrl`` only): ``fbcc``
     (MDRL after [16]: a 9-D action on FBCC's gains around the tuned set, mode ``fbcc_rl``) or ``fvfc_kv0``
     (the FVFC with k_V = 0, mode ``mdrl``, 6-D action on k̂[:6]).
+
+    ``law`` (:data:`~fitrl.transforms.mdrl.CONTROLLER_LAWS`, read for the other learned methods): ``fvfc``
+    (the paper) or ``fbcc`` (beyond the paper: their residual drives FBCC's gains as MDRL's does, mode
+    ``fbcc_rl``; ``k_hat`` is then not used).
+
+    Examples:
+        >>> method_spec("fvfc-mtrl").controller_mode
+        'fvfc'
+        >>> spec = method_spec("fvfc-mtrl", law="fbcc")
+        >>> spec.controller_mode, spec.k_hat.shape[0], spec.task_encoding
+        ('fbcc_rl', 9, True)
     """
     if name not in METHODS:
         raise ValueError(f"unknown method {name!r}; allowed: {', '.join(METHODS)}")
+    check_controller_law(law, "law")
+    if law == "fbcc" and name in LEARNED_METHODS and name != "mdrl":
+        g = tuned_gains("fbcc") if fbcc_gains is None else check_fbcc_gains(fbcc_gains)
+        return MethodSpec(name, CONTROLLER_LAWS["fbcc"], g, task_encoding=name == "fvfc-mtrl", learned=True)
     k_hat = DEFAULT_K_HAT if k_hat is None else torch.as_tensor(k_hat, dtype=torch.float32)
     if name == "fvfc-cp":
         return MethodSpec(name, "constant", k_hat)
