@@ -26,11 +26,18 @@ def test_a_cell_dr_alone_reaches_is_a_miss():
     assert c["misses_90"] == [{"cell": "a", "success": 0.8, "base": 0.5, "dr": 0.9}]
 
 
+def test_without_dr_the_90_check_is_on_k_hat_alone():
+    c = rs.compare(rows(0.8, 0.85), None, rows(0.9, 0.5), ["a", "b"])
+    assert c["misses_90"] == [{"cell": "a", "success": 0.8, "base": 0.9, "dr": None}]
+    assert [m["cell"] for m in c["below_base"]] == ["a"] and c["pd_minus_dr"] is None
+
+
 @pytest.mark.parametrize("argv, message", [
     (["--runs-dir", "x", "--trials", "0"], "--trials"),
     (["--runs-dir", "x", "--seed-list", "a"], "--seed-list='a'"),
     (["--runs-dir", "x", "--seed-list", ","], "no seed"),
     (["--runs-dir", "/nonexistent/runs"], "has no actor_meta.json"),
+    (["--runs-dir", "/nonexistent/runs", "--no-dr"], "student-buffer has no actor_meta.json"),
 ])
 def test_bad_input_is_one_line_naming_the_value(argv, message, capsys):
     with pytest.raises((SystemExit, ValueError)) as e:

@@ -11,10 +11,15 @@ no learning) once, on the same seeded episodes. Written with provenance to ``--r
 
 ``below_base``: the student's cells under k̂'s success (the robust recipe's "never below k̂"); ``misses_90``:
 cells where k̂ or DR reach 90 % and the student does not; ``pd_minus_dr``: student − DR over every grid
-cell. Each seed's and k̂'s evaluation is kept in the runs folder (``robustness-K.json``,
-``robustness-fvfc-cp.json``) and reused when trials, episode seed and grid match, so seeds can be added.
+cell. Each method's evaluation per seed and k̂'s are kept in the runs folder (``robustness-K-<method>.json``,
+``robustness-fvfc-cp.json``; an older folder's ``robustness-K.json`` with both methods is read too) and reused
+when trials, episode seed, grid and run match, so seeds, and DR later, can be added.
+
+``--no-dr`` evaluates the students alone, for a folder whose DR is not trained: each seed's ``dr`` is null,
+``misses_90`` counts the cells where k̂ reaches 90 %, and ``pd_minus_dr`` is null.
 
     python -m benchmarks.reproduce.robustness_seeds --runs-dir runs/seeds-robust --config robust --seed-list 0 --trials 50
+    python -m benchmarks.reproduce.robustness_seeds --runs-dir runs/seeds-robust-fbcc --seed-list 0,1 --no-dr
 """
 
 from __future__ import annotations
@@ -36,19 +41,28 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)  # stdout is the result JSON alone
 
 
-def _cached(path: Path, key: dict, compute) -> dict:
-    """``compute()`` unless ``path`` holds a result with the same ``key``; written atomically."""
+def _read_cached(path: Path, key: dict) -> dict | None:
+    """The result ``path`` holds for ``key``, else None."""
     if path.is_file():
         d = json.loads(path.read_text())
         if d.get("key") == key:
             return d["result"]
+    return None
+
+
+def _cached(path: Path, key: dict, compute) -> dict:
+    """``compute()`` unless ``path`` holds a result with the same ``key``; written atomically."""
+    res = _read_cached(path, key)
+    if res is not None:
+        return res
     res = compute()
     write_json_atomic(path, {"key": key, "result": res}, indent=None)
     return res
 
 
-def compare(student: dict, dr: dict, base: dict, names: list[str]) -> dict:
-    """The per-seed checks on the grid's cells ``names`` (rows in the same order in every method).
+def compare(student: dict, dr: dict | None, base: dict, names: list[str]) -> dict:
+    """The per-seed checks on the grid's cells ``names`` (rows in the same order in every method); without
+    DR (``dr=None``) the 90 % check is on k̂ alone and ``pd_minus_dr`` is None.
 
     >>> r = lambda *s: {"rows": [{"success_rate": x} for x in s]}
     >>> c = compare(r(0.9, 0.5), r(1.0, 0.95), r(0.8, 0.6), ["a", "b"])
@@ -56,15 +70,18 @@ def compare(student: dict, dr: dict, base: dict, names: list[str]) -> dict:
     (['b'], ['b'], -0.275)
     """
     below, misses, diff = [], [], []
-    for n, s, d, b in zip(names, student["rows"], dr["rows"], base["rows"]):
-        ps, pd, pb = s["success_rate"], d["success_rate"], b["success_rate"]
+    dr_rows = dr["rows"] if dr is not None else [None] * len(names)
+    for n, s, d, b in zip(names, student["rows"], dr_rows, base["rows"]):
+        ps, pb = s["success_rate"], b["success_rate"]
+        pd = d["success_rate"] if d is not None else None
         if ps < pb:
             below.append({"cell": n, "success": ps, "base": pb})
-        if max(pb, pd) >= TARGET and ps < TARGET:
+        if max(pb, pd if pd is not None else 0.0) >= TARGET and ps < TARGET:
             misses.append({"cell": n, "success": ps, "base": pb, "dr": pd})
-        diff.append(ps - pd)
+        if pd is not None:
+            diff.append(ps - pd)
     return {"below_base": below, "misses_90": misses,
-            "pd_minus_dr": {"mean": sum(diff) / len(diff), "min": min(diff)}}
+            "pd_minus_dr": {"mean": sum(diff) / len(diff), "min": min(diff)} if diff else None}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed-list", default="0", help="comma-separated training seeds")
     p.add_argument("--trials", type=int, default=100, help="episodes per cell")
     p.add_argument("--seed", type=int, default=23456, help="episode seed set (fitrl robustness's default)")
+    p.add_argument("--no-dr", action="store_true", help="the students alone (DR not trained in the folder)")
     p.add_argument("--result", default=None, help="output JSON (default benchmarks/results/robustness_<config>.json; "
                                                   "-: print only)")
     args = p.parse_args(argv)
@@ -85,12 +103,15 @@ def main(argv: list[str] | None = None) -> int:
     if not seeds:
         raise SystemExit(f"robustness_seeds: --seed-list={args.seed_list!r}: no seed")
     root = Path(args.runs_dir) / Path(args.config).stem
-    runs = {k: {"fvfc-mtrl-pd": root / f"seed{k}" / "student-buffer", "dr": root / f"dr-seed{k}"} for k in seeds}
+    methods = ["fvfc-mtrl-pd"] + ([] if args.no_dr else ["dr"])
+    runs = {k: {m: d for m, d in (("fvfc-mtrl-pd", root / f"seed{k}" / "student-buffer"), ("dr", root / f"dr-seed{k}"))
+                if m in methods} for k in seeds}
     for k, r in runs.items():
         for m, d in r.items():
             if not (d / "actor_meta.json").is_file():
                 raise SystemExit(f"robustness_seeds: seed {k}: {d} has no actor_meta.json (run benchmarks/reproduce/"
-                                 f"seeds.py --distill --dr for it first)")
+                                 f"seeds.py --distill{'' if m == 'fvfc-mtrl-pd' else ' --dr'} for it first"
+                                 f"{', or pass --no-dr' if m == 'dr' else ''})")
 
     from fitrl.common.provenance import write_and_print
     from fitrl.envs.cells import cell_sim_config, cell_variation
@@ -115,10 +136,15 @@ def main(argv: list[str] | None = None) -> int:
     per_seed = {}
     for k in seeds:
         _log(f"robustness_seeds: seed {k}")
-        res = _cached(root / f"robustness-{k}.json", key | {"runs": {m: str(d) for m, d in runs[k].items()}},
-                      lambda: evaluate(["fvfc-mtrl-pd", "dr"], runs[k]))["methods"]
-        per_seed[str(k)] = {m: {f: res[m][f] for f in ("map", "fit", "chamfer", "offset", "offset_mean")}
-                            for m in ("fvfc-mtrl-pd", "dr")} | compare(res["fvfc-mtrl-pd"], res["dr"], base, names)
+        both = _read_cached(root / f"robustness-{k}.json", key | {"runs": {m: str(d) for m, d in runs[k].items()}})
+        res = {}
+        for m in methods:
+            res[m] = (both["methods"][m] if both else
+                      _cached(root / f"robustness-{k}-{m}.json", key | {"run": str(runs[k][m])},
+                              lambda m=m: evaluate([m], {m: runs[k][m]}))["methods"][m])
+        per_seed[str(k)] = ({m: {f: res[m][f] for f in ("map", "fit", "chamfer", "offset", "offset_mean")}
+                             if m in res else None for m in ("fvfc-mtrl-pd", "dr")}
+                            | compare(res["fvfc-mtrl-pd"], res.get("dr"), base, names))
     result = {"config": args.config, "runs_dir": args.runs_dir, "cell": cell, "trials": args.trials, "seed": args.seed,
               "target": TARGET, "grid": {"fits_mm": list(grid.fits_mm), "chamfers": [c.label for c in grid.chamfers],
                                          "offset_scales": list(grid.offset_scales),
@@ -128,7 +154,8 @@ def main(argv: list[str] | None = None) -> int:
               "summary": {"n_seeds": len(seeds),
                           "seeds_never_below_base": [k for k, r in per_seed.items() if not r["below_base"]],
                           "seeds_meeting_90": [k for k, r in per_seed.items() if not r["misses_90"]],
-                          "pd_minus_dr_mean": sum(r["pd_minus_dr"]["mean"] for r in per_seed.values()) / len(seeds)},
+                          "pd_minus_dr_mean": (None if args.no_dr else
+                                               sum(r["pd_minus_dr"]["mean"] for r in per_seed.values()) / len(seeds))},
               "seconds": round(time.time() - t0, 1)}  # this call's; cached evaluations cost nothing here
     out = args.result or RESULTS / f"robustness_{Path(args.config).stem}.json"
     write_and_print(out, result, indent=1)
