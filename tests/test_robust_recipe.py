@@ -43,3 +43,14 @@ def test_run_config_trains_every_run_on_the_recipe_and_reports_robustness():
         assert cfg.reward.margin_weight == 5.0 and cfg.eval.select == "validation", name
     assert load_config(run.train.config, runs["dr"]).fit.subtask_fits == "fixed"  # DR draws over the range
     assert "eval-robustness" in [j.name for j in pipeline_jobs(run)]
+
+
+def test_the_fbcc_law_run_config_puts_every_training_run_on_fbccs_law():
+    run = load_run_config("robust-fbcc")
+    validate_run_config(run)
+    runs = training_runs(run)
+    assert set(runs) == {"mtrl", "dr"}
+    for name, overrides in runs.items():
+        cfg = load_config(run.train.config, overrides)
+        assert cfg.controller.law == "fbcc" and cfg.reward.margin_weight == 5.0, name
+    assert load_config("robust").controller.law == "fvfc"  # the recipe itself stays on the FVFC
