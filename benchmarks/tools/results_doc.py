@@ -199,26 +199,30 @@ def seed_tables(results: Path) -> list[str]:
             + table(["file", "overrides", "seeds", "teachers meeting", "students meeting", "student G6",
                      "student G7", "student sweep lowest", "PD − DR, G1–G8 mean"], rows))
 
-#: the refit cell's two recipes over the same seeds and episodes: (label, result file)
-RECIPES = (("default", "seeds_calibrated_5.json"), ("robust", "seeds_robust.json"))
+#: the refit cell's recipes over the same seeds and episodes: (label, result file); the first two are required,
+#: a later one is shown when its file exists
+RECIPES = (("default", "seeds_calibrated_5.json"), ("robust", "seeds_robust.json"),
+           ("robust, FBCC law", "seeds_robust_fbcc.json"))
 FORCE_KEYS = (("axial_n", "axial N"), ("lateral_n", "lateral N"), ("moment_nm", "moment N·m"))
 
 
 def recipes(results: Path) -> list[str]:
-    """The paper-faithful default recipe beside the robust one (``RECIPES``), per seed: the student on
-    T1–T4, G1–G8 and the fit sweep, DR where it was trained, PD − DR, and the student's force maxima with
-    the robust/default ratio per seed. Nothing unless both files exist."""
-    if not all((results / f).is_file() for _, f in RECIPES):
+    """The paper-faithful default recipe beside the robust ones (``RECIPES``), per seed: the student on
+    T1–T4, G1–G8 and the fit sweep, DR where it was trained, PD − DR, the constant baselines where the file
+    has them, and the student's force maxima with each recipe's ratio to the default's per seed. Nothing
+    unless the first two files exist."""
+    if not all((results / f).is_file() for _, f in RECIPES[:2]):
         return []
-    ds = {label: _load(results, f) for label, f in RECIPES}
-    out = ["## The refit cell: the default recipe beside the robust one", ""]
-    for label, f in RECIPES:
+    present = [(label, f) for label, f in RECIPES if (results / f).is_file()]
+    ds = {label: _load(results, f) for label, f in present}
+    out = ["## The refit cell: the default recipe beside the robust ones", ""]
+    for label, f in present:
         d = ds[label]
         out += [f"- {label}: {source(f, d)}: `{d['provenance']['command']}`; {d['trials_per_task']} episodes per "
                 f"cell, evaluation seed {d['eval_seed']}."]
     out += [""]
     rows = []
-    for label, _ in RECIPES:
+    for label, _ in present:
         d = ds[label]
         for s, r in d["seeds"].items():
             g = r.get("student_groups", {})
@@ -231,7 +235,7 @@ def recipes(results: Path) -> list[str]:
     out += ["The student (FVFC-MTRL-PD) per seed, and DR where the recipe trained it:", ""]
     out += table(["recipe", "seed", "student T1 / T2 / T3 / T4", "student G1 … G8", "student G1–G8 mean",
                   "student sweep lowest", "DR G1–G8 mean", "DR sweep lowest"], rows)
-    for label, _ in RECIPES:
+    for label, _ in present:
         pdr = ds[label].get("pd_minus_dr")
         if pdr:
             out += [f"PD − DR under the {label} recipe (percentage points, mean over the cells; spread over seeds):", ""]
@@ -240,54 +244,66 @@ def recipes(results: Path) -> list[str]:
                          [[s, *(pts(pdr[k]["per_seed"][s]["mean"]) for k in parts)] for s in pdr[parts[0]]["per_seed"]]
                          + [["mean (min … max)", *(f"{pts(pdr[k]['mean'])} ({pts(pdr[k]['min'])} … {pts(pdr[k]['max'])})"
                                                   for k in parts)]])
-    base, rob = (ds[label]["forces"]["per_seed"] for label, _ in RECIPES)
-    common = [s for s in rob if s in base]
-    rows = [[s, *(f"{base[s]['fvfc-mtrl-pd'][k]:.3g} → {rob[s]['fvfc-mtrl-pd'][k]:.3g} "
-                  f"({rob[s]['fvfc-mtrl-pd'][k] / base[s]['fvfc-mtrl-pd'][k]:.3f}×)" for k, _ in FORCE_KEYS)]
-            for s in common]
-    out += [f"The student's force maxima, default → robust ({ds['robust']['forces']['metric']}; cells "
-            f"{', '.join(ds['robust']['forces']['cells'])}):", ""]
-    out += table(["seed", *(name for _, name in FORCE_KEYS)], rows)
+    base = ds["default"]["forces"]["per_seed"]
+    for label, _ in present[1:]:
+        rob = ds[label]["forces"]["per_seed"]
+        rows = [[s, *(f"{base[s]['fvfc-mtrl-pd'][k]:.3g} → {rob[s]['fvfc-mtrl-pd'][k]:.3g} "
+                      f"({rob[s]['fvfc-mtrl-pd'][k] / base[s]['fvfc-mtrl-pd'][k]:.3f}×)" for k, _ in FORCE_KEYS)]
+                for s in rob if s in base]
+        out += [f"The student's force maxima, default → {label} ({ds[label]['forces']['metric']}; cells "
+                f"{', '.join(ds[label]['forces']['cells'])}):", ""]
+        out += table(["seed", *(name for _, name in FORCE_KEYS)], rows)
     return out
 
-ROBUSTNESS = "robustness_robust.json"
+#: the robustness grids over seeds: (result file, the recipe it measures)
+ROBUSTNESS = (("robustness_robust.json", "the robust recipe"),
+              ("robustness_robust_fbcc.json", "the robust recipe on FBCC's law (`controller.law=fbcc`)"))
 
 
 def robustness_grid(results: Path) -> list[str]:
-    """The robust recipe's robustness grid (``robustness_robust.json``, ``benchmarks/reproduce/
-    robustness_seeds.py``): success per fit × hole edge for k̂ (FVFC-CP) and, per seed, the student and DR;
+    """The robust recipes' robustness grids (``ROBUSTNESS``, ``benchmarks/reproduce/robustness_seeds.py``):
+    success per fit × hole edge for k̂ (FVFC-CP) and, per seed, the student and DR (where the file has it);
     the cells under k̂, the cells where k̂ or DR reach 90 % and the student does not, and student − DR.
-    Nothing when the file is absent."""
-    if not (results / ROBUSTNESS).is_file():
-        return []
-    d = _load(results, ROBUSTNESS)
+    A file that is absent gives nothing."""
+    out: list[str] = []
+    for name, recipe in ROBUSTNESS:
+        if (results / name).is_file():
+            out += _robustness_grid(name, recipe, _load(results, name))
+    return out
+
+
+def _robustness_grid(name: str, recipe: str, d: dict) -> list[str]:
     g = d["grid"]
     fits = [f"{f:+.3f}".replace("-", "−") for f in g["fits_mm"]]
-    out = ["## The robust recipe's robustness grid (hole geometries no training draw holds)", "",
-           f"{source(ROBUSTNESS, d)}: `{d['provenance']['command']}`; {d['trials']} episodes per cell, episode seed "
+    out = [f"## The robustness grid of {recipe} (hole geometries no training draw holds)", "",
+           f"{source(name, d)}: `{d['provenance']['command']}`; {d['trials']} episodes per cell, episode seed "
            f"{d['seed']}, cell `{d['cell']}`. Success per fit (mm) and hole edge; the start-offset rows are the "
            f"start-error range scaled {', '.join(f'{x:g}' for x in g['offset_scales'])}× at fits "
            f"{', '.join(f'{x:g}' for x in g['offset_fits_mm'])} mm.", ""]
+    methods = (("fvfc-mtrl-pd", "student"), ("dr", "DR"))
 
-    def block(name: str, m: dict) -> list[list[str]]:
-        return [[name, c, *(ints([v]) for v in row)] for c, row in zip(g["chamfers"], m["map"])]
+    def block(label: str, m: dict) -> list[list[str]]:
+        return [[label, c, *(ints([v]) for v in row)] for c, row in zip(g["chamfers"], m["map"])]
 
     rows = block("FVFC-CP (k̂)", d["fvfc-cp"])
     for k, r in d["seeds"].items():
-        rows += block(f"student, seed {k}", r["fvfc-mtrl-pd"]) + block(f"DR, seed {k}", r["dr"])
+        rows += [line for m, label in methods if r.get(m) for line in block(f"{label}, seed {k}", r[m])]
     out += table(["method", "hole edge", *fits], rows)
     rows = [["FVFC-CP (k̂)", *(" / ".join(ints([v]) for v in o) for o in d["fvfc-cp"]["offset"])]]
     for k, r in d["seeds"].items():
-        rows += [[f"{name}, seed {k}", *(" / ".join(ints([v]) for v in o) for o in r[m]["offset"])]
-                 for m, name in (("fvfc-mtrl-pd", "student"), ("dr", "DR"))]
+        rows += [[f"{label}, seed {k}", *(" / ".join(ints([v]) for v in o) for o in r[m]["offset"])]
+                 for m, label in methods if r.get(m)]
     out += ["Start-offset scales, success per scale at each fit:", ""]
     out += table(["method", *(f"fit {f:g} mm" for f in g["offset_fits_mm"])], rows)
     n_cells = len(g["fits_mm"]) * len(g["chamfers"]) + len(g["offset_fits_mm"]) * len(g["offset_scales"])
+    with_dr = all(r.get("pd_minus_dr") for r in d["seeds"].values())
     out += table(["seed", "student cells under k̂ (of " + str(n_cells) + ")", "largest deficit to k̂",
-                  f"cells k̂ or DR reach {pct(d['target'])} and the student not", "student − DR, mean (min)"],
+                  f"cells k̂ {'or DR ' if with_dr else ''}reach{'' if with_dr else 'es'} {pct(d['target'])} and the "
+                  "student not", "student − DR, mean (min)"],
                  [[k, len(r["below_base"]),
                    pts(min((b["success"] - b["base"] for b in r["below_base"]), default=0.0)),
-                   len(r["misses_90"]), f"{pts(r['pd_minus_dr']['mean'])} ({pts(r['pd_minus_dr']['min'])})"]
+                   len(r["misses_90"]),
+                   f"{pts(r['pd_minus_dr']['mean'])} ({pts(r['pd_minus_dr']['min'])})" if r.get("pd_minus_dr") else "–"]
                   for k, r in d["seeds"].items()])
     return out
 
