@@ -298,8 +298,8 @@ def _robustness_grid(name: str, recipe: str, d: dict) -> list[str]:
     n_cells = len(g["fits_mm"]) * len(g["chamfers"]) + len(g["offset_fits_mm"]) * len(g["offset_scales"])
     with_dr = all(r.get("pd_minus_dr") for r in d["seeds"].values())
     out += table(["seed", "student cells under k̂ (of " + str(n_cells) + ")", "largest deficit to k̂",
-                  f"cells k̂ {'or DR ' if with_dr else ''}reach{'' if with_dr else 'es'} {pct(d['target'])} and the "
-                  "student not", "student − DR, mean (min)"],
+                  f"cells {'k̂ or DR reach' if with_dr else 'k̂ reaches'} {pct(d['target'])} and the student not",
+                  "student − DR, mean (min)"],
                  [[k, len(r["below_base"]),
                    pts(min((b["success"] - b["base"] for b in r["below_base"]), default=0.0)),
                    len(r["misses_90"]),

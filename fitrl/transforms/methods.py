@@ -97,19 +97,20 @@ def method_spec(name: str, k_hat: torch.Tensor | None = None, fbcc_gains: torch.
     if name not in METHODS:
         raise ValueError(f"unknown method {name!r}; allowed: {', '.join(METHODS)}")
     check_controller_law(law, "law")
+
+    def fbcc() -> torch.Tensor:
+        return tuned_gains("fbcc") if fbcc_gains is None else check_fbcc_gains(fbcc_gains)
+
     if law == "fbcc" and name in LEARNED_METHODS and name != "mdrl":
-        g = tuned_gains("fbcc") if fbcc_gains is None else check_fbcc_gains(fbcc_gains)
-        return MethodSpec(name, CONTROLLER_LAWS["fbcc"], g, task_encoding=name == "fvfc-mtrl", learned=True)
+        return MethodSpec(name, CONTROLLER_LAWS["fbcc"], fbcc(), task_encoding=name == "fvfc-mtrl", learned=True)
     k_hat = DEFAULT_K_HAT if k_hat is None else torch.as_tensor(k_hat, dtype=torch.float32)
     if name == "fvfc-cp":
         return MethodSpec(name, "constant", k_hat)
     if name == "fbcc":
-        g = tuned_gains("fbcc") if fbcc_gains is None else check_fbcc_gains(fbcc_gains)
-        return MethodSpec(name, "fbcc", g)
+        return MethodSpec(name, "fbcc", fbcc())
     if name == "mdrl":
         if check_mdrl_controller(mdrl_controller) == "fbcc":
-            g = tuned_gains("fbcc") if fbcc_gains is None else check_fbcc_gains(fbcc_gains)
-            return MethodSpec(name, MDRL_CONTROLLERS["fbcc"], g, learned=True)
+            return MethodSpec(name, MDRL_CONTROLLERS["fbcc"], fbcc(), learned=True)
         return MethodSpec(name, "mdrl", torch.cat([k_hat[:6], torch.zeros(4)]), learned=True)
     if name == "fvfc-mtrl":
         return MethodSpec(name, "fvfc", k_hat, task_encoding=True, learned=True)
