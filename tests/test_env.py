@@ -176,6 +176,40 @@ def test_physics_fault_ends_only_that_episode():
     assert not nxt2["info", "physics_fault"].any()
 
 
+
+def _fault_warnings(env, td) -> tuple[list[str], TensorDict]:
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        nxt = env.step(td)["next"]
+    return [str(x.message) for x in w if "physics fault" in str(x.message)], nxt
+
+
+def test_a_fault_after_an_episode_ended_is_flagged_but_not_warned_about():
+    """A batch steps on past an ended episode (``rollout_steps``): a fault there is not scored, so it must
+    not warn; a running slot's fault still names only that slot, and a reset slot warns again."""
+    env = PegInHoleEnv(TASKS, num_envs=3, seed=0)
+    td = env.reset().set("action", _descend(3))
+    env.sim.qvel[1, 0] = float("nan")
+    said, nxt = _fault_warnings(env, td)
+    assert said and nxt["done"].squeeze(-1).tolist() == [False, True, False]
+    env.sim.qvel[1, 0] = float("nan")  # slot 1 ended: faulting again there is silent
+    said, _ = _fault_warnings(env, td.set("action", _descend(3)))
+    assert said == []
+    out = env.sim.peg_pose().copy()
+    out[1, 2] = 6e-3  # 6 mm above the mouth: slot 1 is still flagged, without a warning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert env._faults(np.zeros(3, dtype=bool), out).tolist() == [False, True, False]
+    env.sim.qvel[0, 0] = float("nan")  # a running slot: warned, and only it is named
+    env.sim.qvel[1, 0] = float("nan")
+    said, _ = _fault_warnings(env, td.set("action", _descend(3)))
+    assert len(said) == 1 and re.findall(r"\[([\d, ]+)\]", said[0]) == ["0"]
+    td = env.reset().set("action", _descend(3))  # a new episode in every slot
+    env.sim.qvel[1, 0] = float("nan")
+    said, _ = _fault_warnings(env, td)
+    assert len(said) == 1 and re.findall(r"\[([\d, ]+)\]", said[0]) == ["1"]
+
+
 def test_compensated_sensor_force_equals_contact_force_at_rest():
     """The F/T reading, gravity compensated, equals the summed contact force on the peg (quasi-static)."""
     env = PegInHoleEnv([Task("i", -0.02e-3, max_offset=0, max_tilt_deg=0)], num_envs=1, seed=0)

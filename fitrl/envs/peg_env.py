@@ -163,6 +163,9 @@ class PegInHoleEnv(EnvBase):
         self.start = np.zeros((n, 6))
         self.steps = np.zeros(n, dtype=np.int64)
         self.prev_depth = np.zeros(n)
+        # the slot's episode returned done since its reset: a batch steps on past it (``rollout_steps``),
+        # and a fault there is not warned about (its steps are not scored)
+        self._ended = np.zeros(n, dtype=bool)
         self.episode_seed = np.zeros(n, dtype=np.int64)
         self.episode_variation: list[EpisodeVariation] = [EpisodeVariation.nominal() for _ in range(n)]
         self._pending = np.zeros((n, 6))  # commands delayed by control latency
@@ -295,6 +298,7 @@ class PegInHoleEnv(EnvBase):
             self.cmd[i] = start
             self._pending[i] = start
         self.steps[ids] = 0
+        self._ended[ids] = False
         self._queued_task[ids], self._queued_seed[ids], self._queued_error[ids] = -1, -1, np.nan
         if len(ids):
             grasp = self._robot_err[ids, 0]
@@ -347,6 +351,7 @@ class PegInHoleEnv(EnvBase):
         reward = self._reward(depth, wrench_c, success, failure, truncated, edge)
         reward[fault] = 0.0
         self.prev_depth[:] = np.where(fault, self.prev_depth, depth)
+        self._ended |= success | failure | truncated | fault
         out = self._observe(success, failure, fault, code, truncated, raw, wrench_c, pose, vis, axes)
         out.set("reward", torch.from_numpy(reward.astype(np.float32).reshape(n, 1)))
         return out
@@ -354,17 +359,19 @@ class PegInHoleEnv(EnvBase):
     # -- pieces -------------------------------------------------------------------------------
     def _faults(self, err: np.ndarray, pose: np.ndarray) -> np.ndarray:
         """Per-slot physics fault: a MuJoCo warning, a non-finite state, a runaway speed or a peg out
-        of the cell (NaN counts as over every bound); warns with the reasons when any slot faults."""
+        of the cell (NaN counts as over every bound); warns with the reasons when a slot whose episode is
+        still running faults (a slot that a batch steps on past its end is flagged but not warned about)."""
         ep, qp, qv = self.config.episode, self.sim.qpos, self.sim.qvel
         finite = np.isfinite(qp).all(axis=1) & np.isfinite(qv).all(axis=1)
         speed = np.sqrt(np.add.reduce(qv[:, :3] * qv[:, :3], axis=1))
         left = ~(np.abs(pose[:, 0:2]).max(axis=1) <= 3e-3) | ~(pose[:, 2] <= 5e-3)
         fast = ~(speed <= ep.fault_speed)
         fault = err | ~finite | fast | left
-        if fault.any():
+        if (fault & ~self._ended).any():
             reasons = {"mujoco warning": err, "non-finite state": ~finite, f"speed > {ep.fault_speed} m/s": fast,
                        "peg left the cell": left}
-            why = "; ".join(f"{k}: {np.nonzero(v)[0].tolist()}" for k, v in reasons.items() if v.any())
+            why = "; ".join(f"{k}: {np.nonzero(v & ~self._ended)[0].tolist()}" for k, v in reasons.items()
+                            if (v & ~self._ended).any())
             warnings.warn(f"physics fault ({why}): those episodes end with physics_fault", RuntimeWarning)
         return fault
 
