@@ -73,3 +73,31 @@ def test_entry_peak_stays_at_the_sliding_force(aligned):
     for c in aligned["cases"][len(CLEARANCE):]:
         assert c["max_axial_force_n"] <= 1.08 * c["axial_force_n"] + 0.02, c
         assert c["peg_edge_break_mm"] == pytest.approx(0.03) and c["chamfer_mm"] == pytest.approx(0.1)
+
+
+def test_impratio_reaches_the_model_and_is_bounded():
+    """``ContactConfig.impratio`` is MuJoCo's ``option/impratio``; outside [1, 100] it is refused by name."""
+    from dataclasses import replace
+
+    from fitrl.envs.config import ContactConfig, SimConfig
+    from fitrl.envs.model_builder import build_cell
+
+    assert build_cell(SimConfig()).model.opt.impratio == 1.0
+    cfg = replace(SimConfig(), contact=ContactConfig(impratio=30.0))
+    assert build_cell(cfg).model.opt.impratio == 30.0
+    for bad in (0.5, 101.0, float("nan")):
+        with pytest.raises(ValueError, match=r"contact.impratio=.* outside the allowed range \[1, 100\]"):
+            ContactConfig(impratio=bad)
+
+
+def test_harder_friction_keeps_the_interference_force_of_the_contact_calibration(aligned):
+    """impratio 100 (the allowed top) moves the interference force slope by under 10 %, so it leaves the
+    cell's contact calibration (the aligned descents) as it is (measured: 70.9 -> 73.8 N/mm)."""
+    from dataclasses import replace
+
+    from fitrl.envs.config import ContactConfig, SimConfig
+
+    hard = run_physics_check(INTERFERENCE, config=replace(SimConfig(), contact=ContactConfig(impratio=100.0)))
+    assert all(c["outcome"] == "success" for c in hard["cases"])
+    ratio = hard["fit"]["slope_n_per_mm"] / aligned["fit"]["slope_n_per_mm"]
+    assert 1.0 < ratio < 1.1, ratio

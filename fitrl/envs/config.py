@@ -95,6 +95,10 @@ class GeometryConfig:
         return min(self.top_face_thickness, 0.5 * e) if e > 0 else self.top_face_thickness
 
 
+#: allowed ``ContactConfig.impratio``: MuJoCo's default 1 to MuJoCo Menagerie's legged robots' 100
+IMPRATIO_RANGE = (1.0, 100.0)
+
+
 @dataclass(frozen=True)
 class ContactConfig:
     """Measured MuJoCo settings for 10 µm fits (docs/simulator.md, "Contact parameters")."""
@@ -108,6 +112,16 @@ class ContactConfig:
     wall_solimp: tuple[float, ...] = (0.9, 0.95, 0.001, 0.5, 2.0)
     stiff_solref: tuple[float, float] = (0.0004, 1.0)
     friction: float = 0.2
+    #: the elliptic cone's frictional-to-normal impedance ratio (MuJoCo ``option/impratio``, default 1): above
+    #: 1 the friction constraint is harder, so a contact loaded below its friction limit creeps less
+    #: (MuJoCo's friction is velocity-regularised: no true stiction). Allowed [1, 100]: MuJoCo's default
+    #: up to the value MuJoCo Menagerie's legged robots use to limit slip.
+    impratio: float = 1.0
+
+    def __post_init__(self) -> None:
+        if not (IMPRATIO_RANGE[0] <= self.impratio <= IMPRATIO_RANGE[1]):  # NaN fails too
+            raise ValueError(f"contact.impratio={self.impratio!r} outside the allowed range "
+                             f"[{IMPRATIO_RANGE[0]:g}, {IMPRATIO_RANGE[1]:g}]")
 
 
 @dataclass(frozen=True)

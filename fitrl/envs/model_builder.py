@@ -171,7 +171,7 @@ def _cell_xml(cfg: SimConfig, poly: Polygon) -> str:
 <mujoco model="fitrl_peg_in_hole">
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{c.timestep}" integrator="implicitfast" solver="Newton" iterations="{c.iterations}"
-          ls_iterations="{c.ls_iterations}" tolerance="{c.tolerance}" cone="elliptic" impratio="1"/>
+          ls_iterations="{c.ls_iterations}" tolerance="{c.tolerance}" cone="elliptic" impratio="{c.impratio:.9g}"/>
   <visual><global offwidth="{cam.width}" offheight="{cam.height}"/><quality shadowsize="0"/></visual>
   <default>
     <geom margin="0" gap="0" friction="{c.friction} 0.005 0.0001" condim="3"/>
