@@ -70,6 +70,18 @@ def test_bad_flags_exit_2_naming_the_flag():
     assert r.returncode == 2 and "--sets=1: expected >= 2" in r.stderr
 
 
+def test_impratio_is_checked_recorded_and_kept_out_of_the_gains_file(tmp_path, capsys):
+    for bad, said in ((("--impratio", "0.5"), "--impratio=0.5: expected in [1, 100]"),
+                      (("--impratio", "10", "--method", "fbcc", "--write-gains"), "--write-gains: configs/gains/")):
+        with pytest.raises(SystemExit) as e:
+            gain_search.main(list(bad))
+        assert e.value.code == 2 and said in capsys.readouterr().err
+    result = tmp_path / "search.json"
+    gain_search.main(["--method", "fbcc", "--sets", "2", "--local-sets", "0", "--trials", "1", "--refine", "1",
+                      "--refine-trials", "1", "--max-envs", "16", "--impratio", "10", "--result", str(result)])
+    assert json.loads(result.read_text())["impratio"] == 10.0
+
+
 def test_default_k_hat_is_the_searchs_best_set_on_the_calibrated_cell():
     """FVFC-CP's k̂ is the best set of the seeded search on the default (calibrated) cell, to 7 digits."""
     import torch

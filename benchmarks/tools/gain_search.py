@@ -15,7 +15,7 @@ Both methods get the same seeded search and the same budget (``--sets`` × ``--t
 Score of a set: worst-subtask success + 1e-3 · mean success. References: FVFC-CP ``default_k_hat``
 (k̂); FBCC ``prior`` (FBCC_PRIOR) and ``old_fbcc`` (fitrl ≤ 0.2's FBCC: FVFC-CP with k_V = 0).
 
-Writes ``benchmarks/results/gain_search_<method>_<variation>[_ground_truth].json`` with its
+Writes ``benchmarks/results/gain_search_<method>_<variation>[_ground_truth][_v0][_impratio<X>].json`` with its
 ``provenance``: {"method", "variation", "gain_names", "budget": {"evaluated_sets", "trials_per_set",
 "final_sets", "final_trials", "holdout_trials", "episodes"}, "best", "top", "references",
 "holdout", "best_per_task_success", "seed", "seconds"} (plus the older keys "sets", "trials",
@@ -29,6 +29,7 @@ Usage:
     python -m benchmarks.tools.gain_search --method fbcc --sets 96 --trials 8 --refine-trials 50 --write-gains
     python -m benchmarks.tools.gain_search --method fvfc-cp --sets 96 --trials 8 --refine-trials 50
     python -m benchmarks.tools.gain_search --gains-from benchmarks/results/gain_search_fbcc_realistic.json
+    python -m benchmarks.tools.gain_search --method fvfc-cp --impratio 100 --holdout-trials 100   # harder friction
 """
 
 from __future__ import annotations
@@ -36,6 +37,7 @@ from __future__ import annotations
 import argparse
 import shlex
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +49,7 @@ from fitrl.common.io import read_json_object, write_text_atomic
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, decompose_fit_range
 from fitrl.envs.cells import CELL_NAMES, cell_sim_config, cell_variation
+from fitrl.envs.config import IMPRATIO_RANGE
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_FBCC, DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_HIGH, FBCC_LOW, FBCC_PRIOR, FBCCController
@@ -163,6 +166,9 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=SEED_DEFAULT)
     p.add_argument("--vision", default="analytic", choices=["analytic", "ground_truth"])
     p.add_argument("--max-envs", type=int, default=192)
+    p.add_argument("--impratio", type=float, default=None,
+                   help="ContactConfig.impratio over the cell's (benchmarks/studies/friction_hardness.py; "
+                        "the result gets an _impratio<X> suffix)")
     p.add_argument("--write-gains", action="store_true", help="write configs/gains/<method>.yaml (fbcc only)")
     p.add_argument("--gains-from", default=None, metavar="RESULT_JSON",
                    help="no search: write configs/gains/<method>.yaml from a saved search result and exit")
@@ -186,6 +192,14 @@ def main(argv: list[str] | None = None) -> None:
             p.error(f"--{name}={v}: expected >= {lo}")
     if not 0 <= n_local < args.sets:
         p.error(f"--local-sets={n_local}: expected 0 <= local-sets < --sets={args.sets}")
+    sim = cell_sim_config(args.cell)
+    if args.impratio is not None:
+        lo_r, hi_r = IMPRATIO_RANGE
+        if not lo_r <= args.impratio <= hi_r:
+            p.error(f"--impratio={args.impratio}: expected in [{lo_r:g}, {hi_r:g}]")
+        if args.write_gains:
+            p.error("--write-gains: configs/gains/ hold the cell's own gains; drop --impratio")
+        sim = replace(sim, contact=replace(sim.contact, impratio=args.impratio))
     if args.write_gains and args.method == "fvfc-cp":
         p.error("--write-gains: FVFC-CP's k̂ is DEFAULT_K_HAT in fitrl.transforms.controller (the MTRL prior)")
     torch.set_num_threads(1)
@@ -195,7 +209,6 @@ def main(argv: list[str] | None = None) -> None:
     lo, hi, prior = lo_t.numpy().astype(np.float64), hi_t.numpy().astype(np.float64), prior_t.numpy().astype(np.float64)
     tasks = decompose_fit_range(FitRange())
     var = cell_variation(args.cell, args.variation)
-    sim = cell_sim_config(args.cell)
     rng = np.random.default_rng(args.seed)
     ev = lambda k, s, trials, seed: evaluate_sets(k, s, tasks, trials, seed, var, args.vision, args.max_envs, sim)  # noqa: E731
 
@@ -228,6 +241,7 @@ def main(argv: list[str] | None = None) -> None:
                                          + (1 + len(refs)) * args.holdout_trials * (args.holdout_trials > 0)))}
     out = {
         "method": args.method, "variation": args.variation, "cell": args.cell, "vision": args.vision, "seed": args.seed,
+        "impratio": sim.contact.impratio,
         "gain_names": list(names),
         "budget": budget, "sets": int(len(sets)), "trials": args.trials, "refine_trials": args.refine_trials,
         "best": best_row, "top": [row(names, tasks, sets[i], fine[r]) for r, i in enumerate(order)],
@@ -238,7 +252,8 @@ def main(argv: list[str] | None = None) -> None:
         out["default_k_hat"] = ref_rows["default_k_hat"]
     result = Path(args.result) if args.result and args.result != "-" else RESULTS / (
         f"gain_search_{args.method}_{args.variation}{'' if args.vision == 'analytic' else '_' + args.vision}"
-        f"{'_v0' if args.cell == 'realistic-v0' else ''}.json")
+        f"{'_v0' if args.cell == 'realistic-v0' else ''}"
+        f"{'' if args.impratio is None else f'_impratio{args.impratio:g}'}.json")
     if args.write_gains:
         out["gains_file"] = str(write_gains_file(out, result))
     out["seconds"] = round(time.time() - t0, 1)
