@@ -374,6 +374,51 @@ def calibration(results: Path) -> list[str]:
     return out
 
 
+FRICTION = "friction_hardness.json"
+#: the seeded constant-gain searches on the cell with harder friction (``gain_search --impratio X``)
+FRICTION_SEARCHES = "gain_search_*_realistic_impratio*.json"
+
+
+def friction_hardness(results: Path) -> list[str]:
+    """The friction-hardness probe (``benchmarks/studies/friction_hardness.py``): the contact model's interference
+    slope and the constant controllers' success per ``impratio``, and the gain searches re-run at a harder friction
+    (their hold-out). Nothing when the probe's file is absent."""
+    if not (results / FRICTION).is_file():
+        return []
+    d = _load(results, FRICTION)
+    methods = d["methods"]
+    out = ["## Harder friction: the constant controllers over `ContactConfig.impratio`", "",
+           f"{source(FRICTION, d)}: `{d['provenance']['command']}`; {d['trials_per_subtask']} episodes per subtask, "
+           f"method and setting, common seeds (seed {d['seed']}); cell `{d['cell']}`. The slope is the aligned "
+           "descents' interference force (`fitrl physics`). Paper: "
+           + "; ".join(f"{m} {ints(d['paper'][m][t] for t in SUBTASKS)} %" for m in methods) + ".", ""]
+    rows = []
+    for r in d["settings"]:
+        row = [f"{r['impratio']:g}", f"{r['physics']['slope_n_per_mm']:.1f}"]
+        for m in methods:
+            row += [ints(r[m]["success"][t] for t in SUBTASKS), pct(r[m]["mean_success"])]
+        row.append(_num(r["fvfc-cp"].get("objective")) if "fvfc-cp" in methods else "–")
+        rows.append(row)
+    out += table(["impratio", "slope (N/mm)",
+                  *(h for m in methods for h in (f"{m} T1 / T2 / T3 / T4 (%)", f"{m} mean")), "FVFC-CP objective"], rows)
+    searches = sorted(results.glob(FRICTION_SEARCHES))
+    if searches:
+        out += ["The seeded constant-gain search (`benchmarks/tools/gain_search.py`, same budget as on the cell) "
+                "re-run at a harder friction; on the search's hold-out, the chosen set and a reference (FVFC-CP: the "
+                "cell's k̂, `default_k_hat`; FBCC: the search's centre, `prior`):", ""]
+        rows = []
+        for f in searches:
+            g = json.loads(f.read_text())
+            h = g["holdout"]
+            ref = "default_k_hat" if g["method"] == "fvfc-cp" else "prior"
+            rows.append([source(f.name, g), g["method"], f"{g['impratio']:g}",
+                         ints(h["best"]["per_task"][t] for t in SUBTASKS), pct(h["best"]["mean_success"]),
+                         f"{ref}: {ints(h[ref]['per_task'][t] for t in SUBTASKS)}"])
+        out += table(["file", "method", "impratio", "best set T1 / T2 / T3 / T4 (%)", "mean", "reference (%)"],
+                     rows)
+    return out
+
+
 ROBUST_RUN = "robust_run.json"
 TABLE3_SEEDS = "seeds_calibrated_mdrl.json"
 #: Table 3's order (paper §4.3) and where each method's success sits in ``TABLE3_SEEDS``
@@ -451,7 +496,7 @@ def render(results: Path = RESULTS) -> str:
              "episodes that reach the success depth; the groups G1–G8 are the paper's Table 6 batches; the fit "
              "sweep plays fits over [−0.04, +0.04] mm. Commands are quoted as each file recorded them (the scripts now run "
              "as `python -m benchmarks.<kind>.<name>`). What was tried and why: `docs/learning.md`.", ""]
-    for part in (default_run, calibration, default_runs, table3_seeds, seed_table, seed_tables, recipes, robust_run,
+    for part in (default_run, calibration, friction_hardness, default_runs, table3_seeds, seed_table, seed_tables, recipes, robust_run,
                  robustness_grid, oracle):
         lines += part(results)
     return "\n".join(lines).rstrip("\n") + "\n"
