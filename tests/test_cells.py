@@ -35,7 +35,7 @@ def test_bad_cell_values_name_the_parameter_and_value(values, match):
 
 
 def test_an_unknown_cell_is_refused():
-    with pytest.raises(ValueError, match=r"unknown cell 'ideal'; allowed: realistic, realistic-v0"):
+    with pytest.raises(ValueError, match=r"unknown cell 'ideal'; allowed: realistic, realistic-v0, realistic-hard-friction"):
         cell_values("ideal")
 
 
@@ -63,9 +63,28 @@ def test_the_code_defaults_are_the_calibrated_cell():
 
 
 def test_the_calibrated_cell_file_is_the_calibration_result():
+    """The fitted values are the calibration's; a parameter the fit did not hold (added after it) is at v0."""
     best = json.loads((RESULTS / "calibrate_cell.json").read_text())["best"]["values"]
     values = cell_values("realistic")
-    assert {k: round(v, 6) for k, v in best.items()} == values
+    v0 = {p.name: p.v0 for p in CELL_PARAMETERS}
+    assert {k: round(best[k], 6) if k in best else v0[k] for k in PARAMETER_NAMES} == values
+    assert values["impratio"] == 1.0 and "impratio" not in best
+
+
+def test_the_hard_friction_cell_is_realistic_with_the_hardest_friction_constraint():
+    """``realistic-hard-friction`` = ``realistic`` with impratio 100: the env's MuJoCo model gets it, nothing else
+    changes (episode geometry, sensor, variation)."""
+    from dataclasses import replace
+
+    from fitrl.envs import PegInHoleEnv, Task
+
+    hard, base = cell_values("realistic-hard-friction"), cell_values("realistic")
+    assert hard == {**base, "impratio": 100.0}
+    sim = cell_sim_config("realistic-hard-friction")
+    assert sim == replace(SimConfig(), contact=replace(SimConfig().contact, impratio=100.0))
+    assert cell_variation("realistic-hard-friction") == cell_variation("realistic")
+    env = PegInHoleEnv([Task("T", 2e-5)], num_envs=1, config=sim, seed=0)
+    assert all(m.opt.impratio == 100.0 for m in env.sim.models)
 
 
 def test_episode_overrides_go_over_the_cell():

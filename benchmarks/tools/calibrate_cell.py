@@ -276,9 +276,11 @@ def main(argv: list[str] | None = None) -> dict:
 
 
 def write_cell(values: dict, result: dict) -> Path:
-    """``configs/cells/realistic.yaml``: the fitted values and how they were fitted."""
+    """``configs/cells/realistic.yaml``: the fitted values and how they were fitted (a parameter the fit did not
+    hold, one added after it ran, at its ``v0``)."""
     path = cell_file("realistic")
-    body = {"values": {k: round(float(values[k]), 6) for k in PARAMETER_NAMES},
+    v0 = {p.name: p.v0 for p in CELL_PARAMETERS}
+    body = {"values": {k: round(float(values.get(k, v0[k])), 6) for k in PARAMETER_NAMES},
             "fit": {"script": "python -m benchmarks.tools.calibrate_cell --write-cell",
                     "result": "benchmarks/results/calibrate_cell.json",
                     "objective_final": round(result["best"]["objective_final"], 4), **result["budget"]}}

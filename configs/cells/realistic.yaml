@@ -6,6 +6,7 @@ values:
   hand_eye_deg: 0.25
   friction_mean: 0.1576
   cup_stiffness_scale: 0.6309
+  impratio: 1.0
   sensor_lever_mm: 34.43
 fit:
   script: python -m benchmarks.tools.calibrate_cell --write-cell

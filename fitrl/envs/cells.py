@@ -11,7 +11,10 @@ success and reward per subtask, Tables 4–5 maxima and steps) and writes ``conf
 
 Cells (:data:`CELL_NAMES`): ``realistic`` — the calibrated cell (``configs/cells/realistic.yaml``), the
 default of training and evaluation; ``realistic-v0`` — the cell before the calibration (every parameter
-at its :attr:`CellParameter.v0` value), kept selectable by name.
+at its :attr:`CellParameter.v0` value), kept selectable by name; ``realistic-hard-friction`` — a probe, not
+a fit: ``realistic`` with the friction constraint at its hardest (``impratio`` 100, :data:`DERIVED_CELLS`),
+where the constant gains no longer recover a peg that stands on the top face
+(``benchmarks/studies/friction_hardness.py``).
 
 Examples:
     >>> p = cell_values("realistic-v0")
@@ -76,6 +79,10 @@ CELL_PARAMETERS: tuple[CellParameter, ...] = (
                   "figure was found; 0.14 × 5000 = 700 N/m is Drake's 30 mm bellows cup model; 4 × 5000 = 2e4 N/m "
                   "is a quarter of a flat Ø10 NBR pad's lip in compression (Shore A 50, E ≈ 2.2 MPa, 50 mm² over "
                   "1.5 mm: 7e4 N/m), the pad being softer than its solid lip"),
+    CellParameter("impratio", 1.0, 100.0, 1.0, "",
+                  "the friction constraint's hardness, MuJoCo's elliptic-cone option/impratio: 1 is MuJoCo's default "
+                  "(a contact loaded below μ·F_n still creeps); 100 is what MuJoCo Menagerie's legged robots use to "
+                  "limit slip; parts that stick below μ·F_n (stiction) lie towards it. Not fitted yet: 1 in realistic"),
     CellParameter("sensor_lever_mm", 30.0, 80.0, 40.0, "mm",
                   "F/T sensor origin O_S above the peg bottom: the 5 mm peg, an SMC pad with its fitting (15–40 mm) "
                   "and the sensor's adapter; the paper's Tables 4–5 moments are 48–60 mm × the lateral force for "
@@ -85,7 +92,11 @@ PARAMETER_NAMES = tuple(p.name for p in CELL_PARAMETERS)
 _BY_NAME = {p.name: p for p in CELL_PARAMETERS}
 #: the friction spread of a cell around its mean (half-width of the per-part uniform draw)
 FRICTION_HALF_WIDTH = 0.075
-CELL_NAMES = ("realistic", "realistic-v0")
+#: cells defined as another cell with some values replaced: name -> (base cell, values)
+DERIVED_CELLS: dict[str, tuple[str, dict[str, float]]] = {
+    "realistic-hard-friction": ("realistic", {"impratio": 100.0}),
+}
+CELL_NAMES = ("realistic", "realistic-v0", *DERIVED_CELLS)
 
 
 def cell_file(name: str = "realistic") -> Path:
@@ -116,6 +127,9 @@ def cell_values(name: str = "realistic") -> dict[str, float]:
     """Every parameter's value in cell ``name`` (``realistic`` reads ``configs/cells/realistic.yaml``)."""
     if name not in CELL_NAMES:
         raise ValueError(f"unknown cell {name!r}; allowed: {', '.join(CELL_NAMES)}")
+    if name in DERIVED_CELLS:
+        base, over = DERIVED_CELLS[name]
+        return {**cell_values(base), **check_cell_values(over)}
     values = {p.name: p.v0 for p in CELL_PARAMETERS}
     if name == "realistic":
         path = cell_file(name)
@@ -180,13 +194,15 @@ def cell_sim_config(cell: str = "realistic", episode_mm: Mapping | None = None) 
 
 
 def sim_config_for(values: Mapping[str, float], base: SimConfig | None = None) -> SimConfig:
-    """The :class:`SimConfig` of a cell: ``base`` with the cell's episode geometry and sensor lever."""
+    """The :class:`SimConfig` of a cell: ``base`` with the cell's episode geometry, sensor lever and friction
+    hardness (``impratio``)."""
     v = {**{p.name: p.v0 for p in CELL_PARAMETERS}, **check_cell_values(values)}
     base = SimConfig() if base is None else base
     ep = replace(base.episode, start_gap=v["start_gap_mm"] / 1e3, success_depth=v["success_depth_mm"] / 1e3)
-    return replace(base, episode=ep, cup=replace(base.cup, sensor_lever=v["sensor_lever_mm"] / 1e3))
+    return replace(base, episode=ep, cup=replace(base.cup, sensor_lever=v["sensor_lever_mm"] / 1e3),
+                   contact=replace(base.contact, impratio=v["impratio"]))
 
 
-__all__ = ["CELL_NAMES", "CELL_PARAMETERS", "CellParameter", "FRICTION_HALF_WIDTH", "PARAMETER_NAMES",
+__all__ = ["CELL_NAMES", "CELL_PARAMETERS", "CellParameter", "DERIVED_CELLS", "FRICTION_HALF_WIDTH", "PARAMETER_NAMES",
            "cell_file", "cell_sim_config", "cell_values", "cell_variation", "check_cell_values", "sim_config_for",
            "variation_for", "variation_overrides_for"]
