@@ -22,7 +22,7 @@ fit:                   # fit amounts f = d_hole - d_peg in mm, f < 0 interferenc
   subtask_fits: fixed  # mtsac, sac, mdrl: fixed (each subtask one peg at its interval's midpoint, the paper's reading) | interval (a fresh f ~ U(subtask interval) at every reset); docs/method.md §1, measured in docs/learning.md
 
 env:
-  cell: realistic      # realistic (the calibrated cell, configs/cells/realistic.yaml) | realistic-v0 (the cell before the calibration); fitrl.envs.cells, docs/simulator.md
+  cell: realistic      # realistic (the calibrated cell, configs/cells/realistic.yaml) | realistic-v0 (the cell before the calibration) | realistic-hard-friction (realistic with impratio 100, a probe); fitrl.envs.cells, docs/simulator.md
   vision: analytic     # analytic | rendered | ground_truth
   variation: realistic # none | realistic | one factor name (fitrl.envs.variation.FACTORS)
   variation_overrides: {}  # range overrides, e.g. {friction: [0.1, 0.3]}
