@@ -419,6 +419,45 @@ def friction_hardness(results: Path) -> list[str]:
     return out
 
 
+HARD_FRICTION_SEEDS = "seeds_hard_friction.json"
+#: the default cell's table on the same seeds and episodes (``seeds.py --config default --baselines``)
+DEFAULT_CELL_SEEDS = "seeds_calibrated_5.json"
+
+
+def hard_friction_training(results: Path) -> list[str]:
+    """MTRL, its student and the constant baselines in ``realistic-hard-friction`` (``HARD_FRICTION_SEEDS``) beside
+    the same seeds in the default cell (``DEFAULT_CELL_SEEDS``): success per subtask and the force maxima. Nothing
+    when the file is absent."""
+    if not (results / HARD_FRICTION_SEEDS).is_file():
+        return []
+    hard = _load(results, HARD_FRICTION_SEEDS)
+    ref = _load(results, DEFAULT_CELL_SEEDS) if (results / DEFAULT_CELL_SEEDS).is_file() else None
+    out = ["## Learning in the cell with harder friction (`env.cell=realistic-hard-friction`)", "",
+           f"{source(HARD_FRICTION_SEEDS, hard)}: `{hard['provenance']['command']}`; {hard['trials_per_task']} episodes "
+           f"per cell, evaluation seed {hard['eval_seed']}"
+           + (f"; beside the same seeds in the default cell, {source(DEFAULT_CELL_SEEDS, ref)}" if ref else "")
+           + ". Forces: the mean over T1–T4 of the successful episodes' maxima.", ""]
+    rows = []
+    for label, d in (("hard friction", hard), ("default cell", ref)):
+        if d is None:
+            continue
+        for k in hard["seeds"]:
+            r, f = d["seeds"].get(k), d["forces"]["per_seed"].get(k, {})
+            if r is None:
+                continue
+            for m, name, cells in (("fvfc-mtrl", "FVFC-MTRL (teacher)", r["teacher"]),
+                                   ("fvfc-mtrl-pd", "FVFC-MTRL-PD (student)", r.get("student")),
+                                   ("fvfc-cp", "FVFC-CP (k̂)", d.get("baselines", {}).get("fvfc-cp")),
+                                   ("fbcc", "FBCC", d.get("baselines", {}).get("fbcc"))):
+                if not cells:
+                    continue
+                fm = f.get(m, {})
+                rows.append([label, k, name, ints(cells[t] for t in SUBTASKS), pct(sum(cells[t] for t in SUBTASKS) / 4),
+                             *(f"{fm[key]:.3g}" if key in fm else "–" for key, _ in FORCE_KEYS)])
+    out += table(["cell", "seed", "method", "T1 / T2 / T3 / T4 (%)", "mean", *(n for _, n in FORCE_KEYS)], rows)
+    return out
+
+
 ROBUST_RUN = "robust_run.json"
 TABLE3_SEEDS = "seeds_calibrated_mdrl.json"
 #: Table 3's order (paper §4.3) and where each method's success sits in ``TABLE3_SEEDS``
@@ -496,7 +535,7 @@ def render(results: Path = RESULTS) -> str:
              "episodes that reach the success depth; the groups G1–G8 are the paper's Table 6 batches; the fit "
              "sweep plays fits over [−0.04, +0.04] mm. Commands are quoted as each file recorded them (the scripts now run "
              "as `python -m benchmarks.<kind>.<name>`). What was tried and why: `docs/learning.md`.", ""]
-    for part in (default_run, calibration, friction_hardness, default_runs, table3_seeds, seed_table, seed_tables, recipes, robust_run,
+    for part in (default_run, calibration, friction_hardness, hard_friction_training, default_runs, table3_seeds, seed_table, seed_tables, recipes, robust_run,
                  robustness_grid, oracle):
         lines += part(results)
     return "\n".join(lines).rstrip("\n") + "\n"
