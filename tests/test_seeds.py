@@ -186,3 +186,32 @@ def test_mdrl_is_planned_as_two_trainings_then_one_paired_evaluation(tmp_path, m
     ev = [str(c) for c in by_name["eval-mdrl-4"].argv]
     assert "--eval-groups" in ev and ev[ev.index("--eval-mdrl") + 1].endswith("mdrl-seed4")
     assert by_name["eval-mdrl-4"].deps == ("train-mdrl-T1-4", "train-mdrl-T4-4")
+
+
+def test_constant_baselines_run_in_the_cell_of_the_folder_they_are_compared_on(tmp_path, monkeypatch):
+    """``--baselines`` evaluates FVFC-CP / FBCC on the student's folder: in that folder's cell (here the hard-friction
+    probe cell), not the default one."""
+    import torch
+
+    from fitrl.evaluation import evaluate as ev
+    from fitrl.models.saved_actor import save_actor
+    from fitrl.training.config import load_config
+    from fitrl.training.factory import actor_meta, make_env, make_networks, make_task_setup
+
+    cfg = load_config("tiny", ["env.cell=realistic-hard-friction"])
+    setup = make_task_setup(cfg)
+    env = make_env(cfg, setup, num_envs=1, seed=0, slot_tasks=[0])
+    obs, adim = tuple(env.observation_spec["observation"].shape[-2:]), int(env.action_spec.shape[-1])
+    actor, _ = make_networks(cfg, obs, adim)
+    run = tmp_path / "student"
+    run.mkdir()
+    save_actor(run, actor, actor_meta(cfg, setup, obs, adim), "best", step=0)
+    seen = []
+
+    def fake(method, tasks, trials, seed, variation, config=None, **kw):
+        seen.append((method, config.contact.impratio))
+        return [], []
+
+    monkeypatch.setattr(ev, "evaluate_method", fake)
+    seeds.evaluate_one(run, "fvfc-cp", 1, 0, "best", tmp_path / "out.json")
+    assert seen == [("fvfc-cp", 100.0)]

@@ -47,6 +47,7 @@ is reused, so adding seeds re-evaluates only the new ones.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import sys
 from pathlib import Path
@@ -92,32 +93,33 @@ def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str,
                  groups: bool = False, sweep_points: int = 0) -> dict:
     """Evaluate one run folder's actor on its evaluation tasks (with ``groups``, also on G1–G8 of
     Table 6: ``groups_success``; with ``sweep_points``, on that many fit amounts over the trained range:
-    ``sweep_success``); write ``out`` (JSON) and return it."""
+    ``sweep_success``); write ``out`` (JSON) and return it. A constant ``method`` (``--baselines``) runs on the
+    folder's cells in the folder's cell and episode geometry (its ``actor_meta.json``), as the actor does."""
     from fitrl.common.io import write_json_atomic
+    from fitrl.envs.cells import cell_variation
     from fitrl.envs.tasks import fit_sweep
-    from fitrl.envs.variation import VariationConfig
     from fitrl.evaluation.evaluate import evaluate_method
     from fitrl.episodes import policy_tasks
+    from fitrl.episodes.policy_env import meta_cell, sim_config_from_meta
     from fitrl.models.saved_actor import read_meta
 
     meta = read_meta(run_dir)
     tasks = policy_tasks(meta, "train" if meta.get("task_encoding") else "eval")
-    cells, _ = evaluate_method(method, tasks, trials, seed, VariationConfig.realistic(), run_dir=str(run_dir),
-                               which=which)
+    variation, config = cell_variation(meta_cell(meta)), sim_config_from_meta(meta)
+    evaluate = functools.partial(evaluate_method, run_dir=str(run_dir), which=which, config=config)
+    cells, _ = evaluate(method, tasks, trials, seed, variation)
     res = {"run": str(run_dir), "method": method, **eval_params(trials, seed, which, groups, sweep_points),
            "success": {c.task: c.success_rate for c in cells}, "rows": [c.row() for c in cells]}
     if groups:
         from fitrl.envs.tasks import batch_groups
 
         gs = batch_groups()
-        gcells, _ = evaluate_method(method, gs, trials, seed, VariationConfig.realistic(), run_dir=str(run_dir),
-                                    which=which, groups=[g.name for g in gs])
+        gcells, _ = evaluate(method, gs, trials, seed, variation, groups=[g.name for g in gs])
         res["groups_success"] = {c.task: c.success_rate for c in gcells}
         res["rows"] += [c.row() for c in gcells]
     if sweep_points:
         lo, hi = SWEEP_RANGE_MM
-        scells, _ = evaluate_method(method, fit_sweep(lo * 1e-3, hi * 1e-3, sweep_points), trials, seed,
-                                    VariationConfig.realistic(), run_dir=str(run_dir), which=which)
+        scells, _ = evaluate(method, fit_sweep(lo * 1e-3, hi * 1e-3, sweep_points), trials, seed, variation)
         res["sweep_success"] = {c.task: c.success_rate for c in scells}
         res["rows"] += [c.row() for c in scells]
     write_json_atomic(out, res)
