@@ -35,7 +35,7 @@ from typing import Mapping
 import numpy as np
 import yaml
 
-from fitrl.envs.config import EpisodeConfig, SimConfig
+from fitrl.envs.config import IMPRATIO_RANGE, EpisodeConfig, SimConfig
 from fitrl.envs.variation import VariationConfig
 
 
@@ -79,7 +79,7 @@ CELL_PARAMETERS: tuple[CellParameter, ...] = (
                   "figure was found; 0.14 × 5000 = 700 N/m is Drake's 30 mm bellows cup model; 4 × 5000 = 2e4 N/m "
                   "is a quarter of a flat Ø10 NBR pad's lip in compression (Shore A 50, E ≈ 2.2 MPa, 50 mm² over "
                   "1.5 mm: 7e4 N/m), the pad being softer than its solid lip"),
-    CellParameter("impratio", 1.0, 100.0, 1.0, "",
+    CellParameter("impratio", *IMPRATIO_RANGE, 1.0, "",
                   "the friction constraint's hardness, MuJoCo's elliptic-cone option/impratio: 1 is MuJoCo's default "
                   "(a contact loaded below μ·F_n still creeps); 100 is what MuJoCo Menagerie's legged robots use to "
                   "limit slip; parts that stick below μ·F_n (stiction) lie towards it. Not fitted yet: 1 in realistic"),

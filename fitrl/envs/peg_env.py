@@ -367,11 +367,12 @@ class PegInHoleEnv(EnvBase):
         left = ~(np.abs(pose[:, 0:2]).max(axis=1) <= 3e-3) | ~(pose[:, 2] <= 5e-3)
         fast = ~(speed <= ep.fault_speed)
         fault = err | ~finite | fast | left
-        if (fault & ~self._ended).any():
+        running = ~self._ended
+        if (fault & running).any():
             reasons = {"mujoco warning": err, "non-finite state": ~finite, f"speed > {ep.fault_speed} m/s": fast,
                        "peg left the cell": left}
-            why = "; ".join(f"{k}: {np.nonzero(v & ~self._ended)[0].tolist()}" for k, v in reasons.items()
-                            if (v & ~self._ended).any())
+            why = "; ".join(f"{k}: {np.nonzero(v & running)[0].tolist()}" for k, v in reasons.items()
+                            if (v & running).any())
             warnings.warn(f"physics fault ({why}): those episodes end with physics_fault", RuntimeWarning)
         return fault
 
