@@ -101,3 +101,26 @@ def test_harder_friction_keeps_the_interference_force_of_the_contact_calibration
     assert all(c["outcome"] == "success" for c in hard["cases"])
     ratio = hard["fit"]["slope_n_per_mm"] / aligned["fit"]["slope_n_per_mm"]
     assert 1.0 < ratio < 1.1, ratio
+
+
+def test_harder_friction_keeps_a_peg_on_the_top_face_that_constant_gains_would_creep_off():
+    """The claim behind ``realistic-hard-friction`` (docs/simulator.md, "Harder friction"): at impratio 1 k̂
+    recovers most top-face landings by creeping off the face; at 100 they stay and end on the 5 N axial
+    limit (measured on 100 T4 episodes: 97 -> 71 %, F_z failures 3 -> 29)."""
+    from dataclasses import replace
+
+    from fitrl.envs.cells import cell_sim_config, cell_variation
+    from fitrl.envs.tasks import FitRange, decompose_fit_range
+    from fitrl.evaluation.evaluate import evaluate_method
+
+    t4 = decompose_fit_range(FitRange())[3:]
+    rows = {}
+    for x in (1.0, 100.0):
+        sim = cell_sim_config("realistic")
+        sim = replace(sim, contact=replace(sim.contact, impratio=x))
+        cells, _ = evaluate_method("fvfc-cp", t4, 40, 0, cell_variation("realistic"), config=sim)
+        rows[x] = cells[0].row()
+    soft, hard = rows[1.0], rows[100.0]
+    assert hard["success_rate"] <= soft["success_rate"] - 0.1, (soft["success_rate"], hard["success_rate"])
+    fz = lambda r: r["failure_causes"]["force_limit"]["F_z"]  # noqa: E731
+    assert fz(hard) - fz(soft) >= 0.8 * 40 * (soft["success_rate"] - hard["success_rate"])  # the new failures: F_z
