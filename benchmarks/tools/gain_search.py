@@ -15,7 +15,7 @@ Both methods get the same seeded search and the same budget (``--sets`` × ``--t
 Score of a set: worst-subtask success + 1e-3 · mean success. References: FVFC-CP ``default_k_hat``
 (k̂); FBCC ``prior`` (FBCC_PRIOR) and ``old_fbcc`` (fitrl ≤ 0.2's FBCC: FVFC-CP with k_V = 0).
 
-Writes ``benchmarks/results/gain_search_<method>_<variation>[_ground_truth][_v0][_impratio<X>].json`` with its
+Writes ``benchmarks/results/gain_search_<method>_<variation>[_ground_truth][_<cell>][_impratio<X>].json`` with its
 ``provenance``: {"method", "variation", "gain_names", "budget": {"evaluated_sets", "trials_per_set",
 "final_sets", "final_trials", "holdout_trials", "episodes"}, "best", "top", "references",
 "holdout", "best_per_task_success", "seed", "seconds"} (plus the older keys "sets", "trials",
@@ -162,7 +162,8 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--holdout-seed", type=int, default=12345)
     p.add_argument("--variation", default="realistic")
     p.add_argument("--cell", default="realistic", choices=list(CELL_NAMES),
-                   help="the simulated cell (fitrl.envs.cells); realistic-v0 results get a _v0 suffix")
+                   help="the simulated cell (fitrl.envs.cells); another cell than realistic adds its suffix "
+                   "(realistic-v1: _v1)")
     p.add_argument("--seed", type=int, default=SEED_DEFAULT)
     p.add_argument("--vision", default="analytic", choices=["analytic", "ground_truth"])
     p.add_argument("--max-envs", type=int, default=192)
@@ -252,7 +253,7 @@ def main(argv: list[str] | None = None) -> None:
         out["default_k_hat"] = ref_rows["default_k_hat"]
     result = Path(args.result) if args.result and args.result != "-" else RESULTS / (
         f"gain_search_{args.method}_{args.variation}{'' if args.vision == 'analytic' else '_' + args.vision}"
-        f"{'_v0' if args.cell == 'realistic-v0' else ''}"
+        f"{'' if args.cell == 'realistic' else '_' + args.cell.removeprefix('realistic-')}"
         f"{'' if args.impratio is None else f'_impratio{args.impratio:g}'}.json")
     if args.write_gains:
         out["gains_file"] = str(write_gains_file(out, result))

@@ -94,9 +94,11 @@ _BY_NAME = {p.name: p for p in CELL_PARAMETERS}
 FRICTION_HALF_WIDTH = 0.075
 #: cells defined as another cell with some values replaced: name -> (base cell, values)
 DERIVED_CELLS: dict[str, tuple[str, dict[str, float]]] = {
-    "realistic-hard-friction": ("realistic", {"impratio": 100.0}),
+    "realistic-hard-friction": ("realistic-v1", {"impratio": 100.0}),
 }
-CELL_NAMES = ("realistic", "realistic-v0", *DERIVED_CELLS)
+#: cells read from ``configs/cells/<name>.yaml`` (a calibration's result)
+FILE_CELLS = ("realistic", "realistic-v1")
+CELL_NAMES = (*FILE_CELLS, "realistic-v0", *DERIVED_CELLS)
 
 
 def cell_file(name: str = "realistic") -> Path:
@@ -131,10 +133,10 @@ def cell_values(name: str = "realistic") -> dict[str, float]:
         base, over = DERIVED_CELLS[name]
         return {**cell_values(base), **check_cell_values(over)}
     values = {p.name: p.v0 for p in CELL_PARAMETERS}
-    if name == "realistic":
+    if name in FILE_CELLS:
         path = cell_file(name)
         if not path.is_file():
-            raise FileNotFoundError(f"cell 'realistic' has no file {path}: write it with "
+            raise FileNotFoundError(f"cell {name!r} has no file {path}: write it with "
                                     "python -m benchmarks.tools.calibrate_cell --write-cell")
         data = yaml.safe_load(path.read_text())
         fitted = data.get("values") if isinstance(data, dict) else None
@@ -203,6 +205,7 @@ def sim_config_for(values: Mapping[str, float], base: SimConfig | None = None) -
                    contact=replace(base.contact, impratio=v["impratio"]))
 
 
-__all__ = ["CELL_NAMES", "CELL_PARAMETERS", "CellParameter", "DERIVED_CELLS", "FRICTION_HALF_WIDTH", "PARAMETER_NAMES",
+__all__ = ["CELL_NAMES", "CELL_PARAMETERS", "CellParameter", "DERIVED_CELLS", "FILE_CELLS", "FRICTION_HALF_WIDTH",
+           "PARAMETER_NAMES",
            "cell_file", "cell_sim_config", "cell_values", "cell_variation", "check_cell_values", "sim_config_for",
            "variation_for", "variation_overrides_for"]

@@ -115,8 +115,9 @@ class ContactConfig:
     #: the elliptic cone's frictional-to-normal impedance ratio (MuJoCo ``option/impratio``, default 1): above
     #: 1 the friction constraint is harder, so a contact loaded below its friction limit creeps less
     #: (MuJoCo's friction is velocity-regularised: no true stiction). Allowed [1, 100]: MuJoCo's default
-    #: up to the value MuJoCo Menagerie's legged robots use to limit slip.
-    impratio: float = 1.0
+    #: up to the value MuJoCo Menagerie's legged robots use to limit slip. 67.125: the calibrated cell's
+    #: (fitrl.envs.cells; realistic-v1 and realistic-v0: 1).
+    impratio: float = 67.125
 
     def __post_init__(self) -> None:
         if not (IMPRATIO_RANGE[0] <= self.impratio <= IMPRATIO_RANGE[1]):  # NaN fails too
@@ -133,7 +134,7 @@ class CupConfig:
     k_rot: float = 2.0  # Nm/rad
     damping_ratio: float = 1.0  # kv = 2·ζ·sqrt(k·m), ≈ critical
     rot_armature: float = 1e-7
-    sensor_lever: float = 34.43e-3  # O_S above the peg bottom (F/T sensor above the cup): the calibrated cell's (v0: 40 mm)
+    sensor_lever: float = 53.18e-3  # O_S above the peg bottom (F/T sensor above the cup): the calibrated cell's (v0: 40 mm)
 
 
 @dataclass(frozen=True)
@@ -176,15 +177,16 @@ class EpisodeConfig:
     Episode geometry: the paper's stored Table 2 lost the "Assembly depth" value, so the start gap and the
     success depth H are free parameters of the cell (:mod:`fitrl.envs.cells`), fitted with the others so
     that FVFC-CP (k̂) reproduces the paper's FVFC-CP rows (``benchmarks/tools/calibrate_cell.py``,
-    ``benchmarks/results/calibrate_cell.json``): start gap 0.9422 mm, H 2.699 mm, a travel of 3.64 mm
-    (73 steps at 50 µm, the fastest aligned descent; FVFC-CP's T4 mean 75.3 against the paper's 81.2).
+    ``benchmarks/results/calibrate_cell.json``): start gap 0.9422 mm, H 3.049 mm, a travel of 3.99 mm
+    (80 steps at 50 µm, the fastest aligned descent; FVFC-CP's T4 mean 82.1 against the paper's 81.2;
+    the first fit, ``realistic-v1``: H 2.699 mm).
     The cell before the calibration (``realistic-v0``: 0.2 mm gap, H 3.6 mm, docs/episode_geometry.md)
     had the peg land on the hole's top face from most starts, which no row of the paper's Tables 4–5
     shows (FVFC-CP's T4 F_z 2.8 N against 0.47 N).
     ``rim_depth`` and ``force_filter_window`` are the failure limit's rule (:mod:`fitrl.envs.limits`).
     """
 
-    success_depth: float = 2.699e-3  # H: the calibrated cell's (fitrl.envs.cells; realistic-v0: 3.6 mm)
+    success_depth: float = 3.049e-3  # H: the calibrated cell's (fitrl.envs.cells; realistic-v0: 3.6 mm)
     force_limit: tuple[float, ...] = (2.0, 2.0, 5.0, 0.2, 0.2, 0.2)  # |F'_S| bounds (N, Nm)
     vision_limit: tuple[float, ...] = (60.0, 60.0, 5.0, 5.0)  # |V_P| bounds (px, px, °, °)
     max_steps: int = 150  # T_max

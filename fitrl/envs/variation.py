@@ -151,7 +151,7 @@ class VariationConfig:
     # friction, cup_stiffness_scale, camera_bias_*: the calibrated cell's (fitrl.envs.cells, configs/cells/realistic.yaml;
     # tests/test_cells.py checks they agree); the cell before the calibration: env.cell=realistic-v0
     friction: tuple[float, float] = (0.0826, 0.2326)
-    cup_stiffness_scale: tuple[float, float] = (0.44163, 0.82017)
+    cup_stiffness_scale: tuple[float, float] = (1.11713, 2.07467)
     grasp_offset: float = 0.03e-3
     grasp_tilt_deg: float = 0.1
     # F/T sensor (per axis x, y, z; a scalar means all three): noise σ (N, Nm), tare residual U± (N, Nm),
@@ -163,7 +163,7 @@ class VariationConfig:
     ft_drift_force: tuple[float, float, float] = _FT_DEFAULT["ft_drift_force"]
     ft_drift_moment: tuple[float, float, float] = _FT_DEFAULT["ft_drift_moment"]
     camera_bias_mm: float = 0.135
-    camera_bias_deg: float = 0.25
+    camera_bias_deg: float = 0.21875
     camera_noise_px: float = 1.0
     camera_dropout: float = 0.2
     robot_offset: float = 0.05e-3
