@@ -5,8 +5,9 @@ from __future__ import annotations
 import json
 
 import pytest
+import yaml
 
-from fitrl.envs.cells import (CELL_PARAMETERS, PARAMETER_NAMES, CellParameter, cell_sim_config, cell_values,
+from fitrl.envs.cells import (CELL_PARAMETERS, PARAMETER_NAMES, CellParameter, cell_file, cell_sim_config, cell_values,
                               cell_variation, check_cell_values)
 from fitrl.envs.config import SimConfig
 from fitrl.envs.variation import VariationConfig
@@ -35,7 +36,7 @@ def test_bad_cell_values_name_the_parameter_and_value(values, match):
 
 
 def test_an_unknown_cell_is_refused():
-    with pytest.raises(ValueError, match=r"unknown cell 'ideal'; allowed: realistic, realistic-v0, realistic-hard-friction"):
+    with pytest.raises(ValueError, match=r"unknown cell 'ideal'; allowed: realistic, realistic-v1, realistic-v0, realistic-hard-friction"):
         cell_values("ideal")
 
 
@@ -62,27 +63,43 @@ def test_the_code_defaults_are_the_calibrated_cell():
     assert cell_variation("realistic") == VariationConfig()
 
 
-def test_the_calibrated_cell_file_is_the_calibration_result():
-    """The fitted values are the calibration's; a parameter the fit did not hold (added after it) is at v0."""
-    best = json.loads((RESULTS / "calibrate_cell.json").read_text())["best"]["values"]
-    values = cell_values("realistic")
+@pytest.mark.parametrize("cell, result", [("realistic", "calibrate_cell.json"),
+                                          ("realistic-v1", "calibrate_cell_v1.json")])
+def test_each_calibrated_cell_file_is_its_calibration_result(cell, result):
+    """The fitted values are the calibration's; a parameter the fit did not hold (added after it) is at v0:
+    the refit holds every parameter, the first fit (``realistic-v1``) all but ``impratio``."""
+    best = json.loads((RESULTS / result).read_text())["best"]["values"]
+    values = cell_values(cell)
     v0 = {p.name: p.v0 for p in CELL_PARAMETERS}
     assert {k: round(best[k], 6) if k in best else v0[k] for k in PARAMETER_NAMES} == values
-    assert values["impratio"] == 1.0 and "impratio" not in best
+    assert ("impratio" in best) == (cell == "realistic")
+    assert yaml.safe_load(cell_file(cell).read_text())["fit"]["result"] == f"benchmarks/results/{result}"
 
 
-def test_the_hard_friction_cell_is_realistic_with_the_hardest_friction_constraint():
-    """``realistic-hard-friction`` = ``realistic`` with impratio 100: the env's MuJoCo model gets it, nothing else
+def test_the_refit_is_the_first_fit_with_the_friction_constraint_free():
+    """The refit started from the first fit's values (its ``--start`` points) and moved ``impratio`` off 1."""
+    refit = json.loads((RESULTS / "calibrate_cell.json").read_text())
+    first = cell_values("realistic-v1")
+    starts = refit["budget"]["start"]
+    assert any({k: v for k, v in st.items() if k != "impratio"} == {k: v for k, v in first.items() if k != "impratio"}
+               and st["impratio"] == 1.0 for st in starts)
+    assert cell_values("realistic")["impratio"] > 1.0
+    assert refit["best"]["objective_final"] < json.loads((RESULTS / "calibrate_cell_v1.json").read_text())[
+        "best"]["objective_final"]
+
+
+def test_the_hard_friction_cell_is_the_first_fit_with_the_hardest_friction_constraint():
+    """``realistic-hard-friction`` = ``realistic-v1`` (the first fit) with impratio 100: the env's MuJoCo model gets it, nothing else
     changes (episode geometry, sensor, variation)."""
     from dataclasses import replace
 
     from fitrl.envs import PegInHoleEnv, Task
 
-    hard, base = cell_values("realistic-hard-friction"), cell_values("realistic")
+    hard, base = cell_values("realistic-hard-friction"), cell_values("realistic-v1")
     assert hard == {**base, "impratio": 100.0}
-    sim = cell_sim_config("realistic-hard-friction")
-    assert sim == replace(SimConfig(), contact=replace(SimConfig().contact, impratio=100.0))
-    assert cell_variation("realistic-hard-friction") == cell_variation("realistic")
+    sim, v1 = cell_sim_config("realistic-hard-friction"), cell_sim_config("realistic-v1")
+    assert sim == replace(v1, contact=replace(v1.contact, impratio=100.0))
+    assert cell_variation("realistic-hard-friction") == cell_variation("realistic-v1")
     env = PegInHoleEnv([Task("T", 2e-5)], num_envs=1, config=sim, seed=0)
     assert all(m.opt.impratio == 100.0 for m in env.sim.models)
 

@@ -82,13 +82,16 @@ def test_impratio_is_checked_recorded_and_kept_out_of_the_gains_file(tmp_path, c
     assert json.loads(result.read_text())["impratio"] == 10.0
 
 
-def test_default_k_hat_is_the_searchs_best_set_on_the_calibrated_cell():
-    """FVFC-CP's k̂ is the best set of the seeded search on the default (calibrated) cell, to 7 digits."""
+@pytest.mark.parametrize("name, result_file", [("DEFAULT_K_HAT", "gain_search_fvfc-cp_realistic.json"),
+                                               ("K_HAT_V1", "gain_search_fvfc-cp_realistic_v1.json")])
+def test_each_k_hat_is_the_searchs_best_set_on_its_cell(name, result_file):
+    """FVFC-CP's k̂ is the best set of the seeded search on the default (calibrated) cell, to 7 digits;
+    ``K_HAT_V1`` the same on the first fit (written when that cell was called ``realistic``)."""
     import torch
 
-    from fitrl.transforms.controller import DEFAULT_K_HAT, GAIN_NAMES
+    from fitrl.transforms import controller
 
-    result = json.loads((RESULTS / "gain_search_fvfc-cp_realistic.json").read_text())
+    result = json.loads((RESULTS / result_file).read_text())
     assert result.get("cell", "realistic") == "realistic"
-    best = torch.tensor([float(f"{result['best']['gains'][n]:.7g}") for n in GAIN_NAMES])
-    torch.testing.assert_close(DEFAULT_K_HAT, best)
+    best = torch.tensor([float(f"{result['best']['gains'][n]:.7g}") for n in controller.GAIN_NAMES])
+    torch.testing.assert_close(getattr(controller, name), best)

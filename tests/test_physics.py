@@ -82,7 +82,8 @@ def test_impratio_reaches_the_model_and_is_bounded():
     from fitrl.envs.config import ContactConfig, SimConfig
     from fitrl.envs.model_builder import build_cell
 
-    assert build_cell(SimConfig()).model.opt.impratio == 1.0
+    assert build_cell(SimConfig()).model.opt.impratio == SimConfig().contact.impratio
+    assert build_cell(replace(SimConfig(), contact=ContactConfig(impratio=1.0))).model.opt.impratio == 1.0
     cfg = replace(SimConfig(), contact=ContactConfig(impratio=30.0))
     assert build_cell(cfg).model.opt.impratio == 30.0
     for bad in (0.5, 101.0, float("nan")):
@@ -90,35 +91,38 @@ def test_impratio_reaches_the_model_and_is_bounded():
             ContactConfig(impratio=bad)
 
 
-def test_harder_friction_keeps_the_interference_force_of_the_contact_calibration(aligned):
+def test_harder_friction_keeps_the_interference_force_of_the_contact_calibration():
     """impratio 100 (the allowed top) moves the interference force slope by under 10 %, so it leaves the
-    cell's contact calibration (the aligned descents) as it is (measured: 70.9 -> 73.8 N/mm)."""
+    contact calibration (the aligned descents) against impratio 1 as it is (measured: 70.9 -> 73.8 N/mm)."""
     from dataclasses import replace
 
     from fitrl.envs.config import ContactConfig, SimConfig
 
+    soft = run_physics_check(INTERFERENCE, config=replace(SimConfig(), contact=ContactConfig(impratio=1.0)))
     hard = run_physics_check(INTERFERENCE, config=replace(SimConfig(), contact=ContactConfig(impratio=100.0)))
     assert all(c["outcome"] == "success" for c in hard["cases"])
-    ratio = hard["fit"]["slope_n_per_mm"] / aligned["fit"]["slope_n_per_mm"]
+    ratio = hard["fit"]["slope_n_per_mm"] / soft["fit"]["slope_n_per_mm"]
     assert 1.0 < ratio < 1.1, ratio
 
 
 def test_harder_friction_keeps_a_peg_on_the_top_face_that_constant_gains_would_creep_off():
-    """The claim behind ``realistic-hard-friction`` (docs/simulator.md, "Harder friction"): at impratio 1 k̂
-    recovers most top-face landings by creeping off the face; at 100 they stay and end on the 5 N axial
-    limit (measured on 100 T4 episodes: 97 -> 71 %, F_z failures 3 -> 29)."""
+    """The claim behind ``realistic-hard-friction`` and the refit (docs/simulator.md, "Harder friction"): in the
+    first fit's cell (``realistic-v1``) its k̂ recovers most top-face landings by creeping off the face at
+    impratio 1; at 100 they stay and end on the 5 N axial limit (measured on 100 T4 episodes: 97 -> 71 %,
+    F_z failures 3 -> 29)."""
     from dataclasses import replace
 
     from fitrl.envs.cells import cell_sim_config, cell_variation
     from fitrl.envs.tasks import FitRange, decompose_fit_range
     from fitrl.evaluation.evaluate import evaluate_method
+    from fitrl.transforms.controller import K_HAT_V1
 
     t4 = decompose_fit_range(FitRange())[3:]
     rows = {}
     for x in (1.0, 100.0):
-        sim = cell_sim_config("realistic")
+        sim = cell_sim_config("realistic-v1")
         sim = replace(sim, contact=replace(sim.contact, impratio=x))
-        cells, _ = evaluate_method("fvfc-cp", t4, 40, 0, cell_variation("realistic"), config=sim)
+        cells, _ = evaluate_method("fvfc-cp", t4, 40, 0, cell_variation("realistic-v1"), config=sim, k_hat=K_HAT_V1)
         rows[x] = cells[0].row()
     soft, hard = rows[1.0], rows[100.0]
     assert hard["success_rate"] <= soft["success_rate"] - 0.1, (soft["success_rate"], hard["success_rate"])

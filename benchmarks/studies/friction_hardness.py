@@ -6,7 +6,8 @@ with tuned constant gains at 95–97 % on T1–T4 (the paper's: 61 and 42 %) bec
 on the hole's top face is recovered by constant force gains (docs/simulator.md, "Cell calibration"). The elliptic
 cone's ``impratio`` (``ContactConfig.impratio``, MuJoCo's ``option/impratio``) makes the friction constraint
 harder, i.e. less creep at the same friction coefficient. This study moves it over its allowed range and
-measures, on common episode seeds in the ``realistic`` cell (its values recorded):
+measures, on common episode seeds in the first fit's cell ``realistic-v1`` (impratio 1; its values recorded)
+with that cell's k̂ (``K_HAT_V1``; FBCC: ``configs/gains/fbcc.yaml``, the current cell's since the refit):
 
 * the contact model itself (``fitrl physics``'s straight descents): the interference force slope (N/mm, the
   cell's contact calibration) and the 0.3 mm-offset descents that stop on the top face;
@@ -16,6 +17,7 @@ measures, on common episode seeds in the ``realistic`` cell (its values recorded
 
 A setting that cuts the constant controllers' success towards the paper's while the contact model keeps its
 interference slope is a candidate free parameter for the next calibration; this study changes no default.
+It did: the refit with ``impratio`` free (``benchmarks/tools/calibrate_cell.py``) is the ``realistic`` cell.
 
     python -m benchmarks.studies.friction_hardness --trials 100
     python -m benchmarks.studies.friction_hardness --impratios 1,10 --methods fvfc-cp --trials 20 --result -
@@ -36,9 +38,12 @@ from fitrl.evaluation.physics_check import run_physics_check
 from fitrl.report.paper_numbers import TABLE3
 from benchmarks import RESULTS
 from benchmarks.reproduce.physics import FITS_MM
+from fitrl.transforms.controller import K_HAT_V1
 from benchmarks.tools.calibrate_cell import measure, objective
 
 RESULT = RESULTS / "friction_hardness.json"
+#: the cell the study moves impratio in: the first fit, where impratio was 1
+CELL = "realistic-v1"
 METHODS = ("fvfc-cp", "fbcc")
 DEFAULT_IMPRATIOS = "1,3,10,30,100"
 
@@ -81,7 +86,7 @@ def main(argv: list[str] | None = None) -> dict:
                 else f"--trials={a.trials}: expected >= 1")
     torch.set_num_threads(1)
     t0 = time.time()
-    base = cell_values("realistic")
+    base = cell_values(CELL)
     rows = []
     for x in ratios:
         config = sim_config_for(base)
@@ -90,14 +95,14 @@ def main(argv: list[str] | None = None) -> dict:
         row = {"impratio": x, "physics": _physics(config), "physics_seconds": round(time.time() - t1, 1)}
         for m in methods:
             t1 = time.time()
-            r = measure(base, a.trials, a.seed, contact_extra={"impratio": x}, method=m)
+            r = measure(base, a.trials, a.seed, contact_extra={"impratio": x}, method=m, k_hat=K_HAT_V1)
             row[m] = {"success": r["success"], "mean_success": sum(r["success"].values()) / 4,
                       "failure_causes": r["failure_causes"], "interference_n": r["interference_n"],
                       "maxima": {t: r[t] for t in ("T2", "T4")}, "seconds": round(time.time() - t1, 1),
                       **({"objective": objective(r)} if m == "fvfc-cp" else {})}
             print(f"[impratio {x:g}] {m}: success {r['success']}", flush=True)
         rows.append(row)
-    out = {"question": __doc__.splitlines()[0], "cell": "realistic", "cell_values": base,
+    out = {"question": __doc__.splitlines()[0], "cell": CELL, "cell_values": base,
            "trials_per_subtask": a.trials, "seed": a.seed, "methods": methods,
            "paper": {m: {f"T{j + 1}": TABLE3[m][j][1] / 100 for j in range(4)} for m in methods},
            "settings": rows, "seconds": round(time.time() - t0, 1)}

@@ -70,20 +70,20 @@ AXES = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
 
 def measure(values: dict, trials: int, seed: int, max_envs: int = 200,
             variation_extra: dict | None = None, contact_extra: dict | None = None,
-            method: str = "fvfc-cp") -> dict:
+            method: str = "fvfc-cp", k_hat: torch.Tensor | None = None) -> dict:
     """FVFC-CP (k̂) on T1–T4 in the cell ``values``: the target numbers (moments at O_S) and failure counts.
 
     ``variation_extra``: :class:`~fitrl.envs.variation.VariationConfig` fields set over the cell's (a factor the
     cell does not fit, e.g. ``{"camera_dropout": 0.5}``; ``benchmarks/studies/failure_probe.py``);
     ``contact_extra``: :class:`~fitrl.envs.config.ContactConfig` fields (e.g. ``{"impratio": 10.0}``;
     ``benchmarks/studies/friction_hardness.py``); ``method``: another constant controller (``fbcc``) measured
-    the same way."""
+    the same way; ``k_hat``: FVFC-CP's gains (default ``DEFAULT_K_HAT``)."""
     tasks = decompose_fit_range(FitRange())
     variation = replace(variation_for(values), **dict(variation_extra or {}))
     config = sim_config_for(values)
     if contact_extra:
         config = replace(config, contact=replace(config.contact, **contact_extra))
-    cells, _ = evaluate_method(method, tasks, trials, seed, variation, config=config, max_envs=max_envs)
+    cells, _ = evaluate_method(method, tasks, trials, seed, variation, config=config, max_envs=max_envs, k_hat=k_hat)
     rows = {c.task: c.row() for c in cells}
     out = {"success": {t: r["success_rate"] for t, r in rows.items()},
            "reward": {t: r["mean_reward"] for t, r in rows.items()},

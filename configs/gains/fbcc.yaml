@@ -2,15 +2,15 @@
 # Re-tune: python -m benchmarks.tools.gain_search --method fbcc --write-gains (see its docstring).
 method: fbcc
 gains:
-  k_Fx: 3.4384897685685424e-05
-  k_Fy: 2.476001794042903e-05
-  k_Fz: 4.906302361950782e-06
-  k_Mx: 0.012161340692685756
-  k_My: -0.012738782905029184
-  k_Mz: 0.014761590491463236
-  k_Cx: 0.022224872523948114
-  k_Cy: 0.02552288966763585
-  d_ins: 0.000800182483078312
+  k_Fx: 1.0509146852705257e-05
+  k_Fy: 5.265059285664052e-06
+  k_Fz: 8.914032364145431e-06
+  k_Mx: -0.008667175010856242
+  k_My: -0.015250279931029606
+  k_Mz: 0.02134458209124944
+  k_Cx: 0.024441222760169003
+  k_Cy: 0.021449542460095877
+  d_ins: 0.00039289782733595595
 search:
   evaluated_sets: 96
   random_sets: 64
@@ -24,8 +24,8 @@ search:
   vision: analytic
   seed: 0
   final_per_task:
-    T1: 0.98
-    T2: 0.96
-    T3: 0.98
-    T4: 0.96
+    T1: 0.9
+    T2: 0.88
+    T3: 0.88
+    T4: 0.86
   result: benchmarks/results/gain_search_fbcc_realistic.json

@@ -46,13 +46,16 @@ from fitrl.transforms.gains import ACTION_MAPS, DEFAULT_RESIDUAL_FRACTION, GAIN_
 
 _GAIN_LOW_NP, _GAIN_HIGH_NP = GAIN_LOW.numpy(), GAIN_HIGH.numpy()  # views of the same memory
 
-#: FVFC-CP gains k̂: the best set of the seeded constant-gain search on the calibrated cell
+#: FVFC-CP gains k̂: the best set of the seeded constant-gain search on the calibrated cell ``realistic``
 #: (``python -m benchmarks.tools.gain_search --method fvfc-cp``, ``benchmarks/results/gain_search_fvfc-cp_realistic.json``,
-#: ``best.gains`` to 7 digits; tests/test_gain_search.py checks). The cell was calibrated holding the search's best
-#: set on the cell's first fit (``benchmarks/results/calibrate_cell.json``, ``note``); ``K_HAT_V0`` is the best
-#: common set of the constant-controller probe on the cell before the calibration (docs/simulator.md).
-DEFAULT_K_HAT = torch.tensor([1.536603e-05, 6e-05, 8.216961e-06, -0.02496891, 0.02909433, 0.02086134,
-                              0.03723086, 0.05711347, 0.02753523, 0.01823773])
+#: ``best.gains`` to 7 digits; tests/test_gain_search.py checks). The cell was calibrated holding ``K_HAT_V1``, the
+#: search's best set on the first fit ``realistic-v1`` (``gain_search_fvfc-cp_realistic_v1.json``; pass it as
+#: ``controller.k_hat`` to rerun that cell's setup); ``K_HAT_V0`` is the best common set of the constant-controller
+#: probe on the cell before the calibration (docs/simulator.md).
+DEFAULT_K_HAT = torch.tensor([1.273278e-05, 5.943728e-05, 5.665716e-06, -0.02799488, 0.02327295, 0.01627973,
+                              0.04619515, 0.05537415, 0.02616561, 0.01957182])
+K_HAT_V1 = torch.tensor([1.536603e-05, 6e-05, 8.216961e-06, -0.02496891, 0.02909433, 0.02086134,
+                         0.03723086, 0.05711347, 0.02753523, 0.01823773])
 K_HAT_V0 = torch.tensor([1.4e-6, 1.4e-6, 6.0e-6, -0.017, -0.017, 0.031, 0.06, 0.06, 0.018, 0.018])
 
 #: fitrl's old "FBCC": FVFC-CP's force/moment compliance with k_V = 0 (no lateral cue off the chamfer);
