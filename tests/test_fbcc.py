@@ -153,10 +153,12 @@ def test_moment_path_moves_the_peg_to_the_hole_axis():
     for name, gains in (("feature", g), ("no_feature", _gains(k_Fz=2e-5, k_Cx=0.0, k_Cy=0.0))):
         env = make_agent_env([CLEARANCE], 2, controller=FBCCController(gains), vision="ground_truth", seed=0)
         env.base_env.queue_reset(initial_error=[[0.3e-3, 0, 0, 0, 0, 0], [0, -0.3e-3, 0, 0, 0, 0]])
-        # 30 steps sufficed from v0's 0.2 mm start gap; in the calibrated cell the y start reaches 0.48 mm in that
-        # budget (measured), so 35; the cell's start gap adds its 50 µm steps before the landing
+        # 30 steps sufficed from v0's 0.2 mm start gap and 35 in the first calibrated cell (impratio 1); with the
+        # calibrated cell's harder friction (impratio 67) the peg creeps off the face no longer and the walk along
+        # y, whose lever is the shorter (0.7-1.5 mm), takes 60-100 steps (measured: on the face at 60, 9 µm off
+        # axis and 0.92 mm deep at 100); the cell's start gap adds its 50 µm steps before the landing
         extra = int(round((env.base_env.config.episode.start_gap - 0.2e-3) / 5e-5))
-        for s in rollout_steps(env, zero_policy(1), max_steps=35 + extra):
+        for s in rollout_steps(env, zero_policy(1), max_steps=100 + extra):
             pass
         out[name] = (s.td["next", "privileged", "peg_pose"][:, :2].abs().max(1).values.numpy(),
                      s.td["next", "privileged", "depth"][:, 0].numpy())

@@ -141,10 +141,11 @@ def test_the_check_reads_the_mean_filtered_wrench():
 
 
 # ---- episode geometry (docs/episode_geometry.md) ------------------------------------------------
-@pytest.mark.parametrize("cell, min_steps, t2_most", [("realistic", 73, 79), ("realistic-v0", 76, 81)])
+@pytest.mark.parametrize("cell, min_steps, t2_most", [("realistic", 80, 86), ("realistic-v1", 73, 79), ("realistic-v0", 76, 81)])
 def test_aligned_descents_take_the_cells_number_of_steps(cell, min_steps, t2_most):
-    """The calibrated cell's travel (0.94 + 2.70 mm) is 73 steps at 50 µm; T2's interference compresses the cup
-    for 5 more (78 measured: FVFC-MTRL-PD's T2 mean of 81.0 is reachable, as in v0's 3.8 mm travel)."""
+    """The calibrated cell's travel (0.94 + 3.05 mm) is 80 steps at 50 µm; T2's interference holds the peg for 5
+    more (85 measured: the paper's FVFC-CP T2 mean of 88.9 is reachable). The first fit's (0.94 + 2.70 mm) is 73
+    (78 on T2), v0's 3.8 mm 76."""
     config = cell_sim_config(cell)
     ep = config.episode
     assert ep.min_steps() == min_steps and ep.min_steps() <= ep.max_steps

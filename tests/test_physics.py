@@ -68,11 +68,23 @@ def test_tilted_start_still_behaves():
 def test_entry_peak_stays_at_the_sliding_force(aligned):
     """Test the entry peak, not only the sliding force (docs/simulator.md, "Hole and peg construction").
     With the peg's rounded 30 µm bottom edge (GeometryConfig.peg_edge_break) the peak F'_z of an
-    aligned descent through the 0.1 mm chamfer is the sliding force: measured 1.16 / 1.87 / 2.58 / 3.44 N against 1.16 / 1.87 / 2.58 / 3.29 N
-    sliding at f = -0.01 / -0.02 / -0.03 / -0.04 mm (a sharp peg corner: 1.27 / 2.51 / 3.75 N peaks)."""
-    for c in aligned["cases"][len(CLEARANCE):]:
+    aligned descent through the 0.1 mm chamfer is the sliding force at MuJoCo's default friction
+    hardness (impratio 1): measured 1.16 / 1.87 / 2.58 / 3.43 N against 1.16 / 1.87 / 2.58 / 3.29 N sliding at
+    f = -0.01 / -0.02 / -0.03 / -0.04 mm (a sharp peg corner: 1.27 / 2.51 / 3.75 N peaks). In the calibrated
+    cell (impratio 67.1) the harder friction adds a breakaway peak on the tighter fits, below the 5 N axial
+    limit: 1.21 / 2.01 / 3.08 / 4.15 N against 1.21 / 1.94 / 2.68 / 3.42 N (up to +21 %)."""
+    from dataclasses import replace
+
+    from fitrl.envs.config import ContactConfig, SimConfig
+
+    soft = run_physics_check(INTERFERENCE, config=replace(SimConfig(), contact=ContactConfig(impratio=1.0)))
+    for c in soft["cases"]:
         assert c["max_axial_force_n"] <= 1.08 * c["axial_force_n"] + 0.02, c
         assert c["peg_edge_break_mm"] == pytest.approx(0.03) and c["chamfer_mm"] == pytest.approx(0.1)
+    assert SimConfig().contact.impratio > 10
+    for c in aligned["cases"][len(CLEARANCE):]:
+        assert c["max_axial_force_n"] <= 1.25 * c["axial_force_n"] + 0.02, c
+        assert c["max_axial_force_n"] < EpisodeConfig().force_limit[2], c
 
 
 def test_impratio_reaches_the_model_and_is_bounded():

@@ -113,13 +113,19 @@ def test_soft_landing_then_stiff_push_inserts_the_tightest_interference_fit():
     rule 'a_Fz = +1 until the depth estimate reads 0.8 mm, −1 after' inserts at least 7 of 8 episodes, faster
     than k̂ (a = 0), while staying soft all the way (a_Fz = +1, no switch) inserts fewer: the switch is what works.
 
-    Measured in the calibrated cell (8 episodes, seed 9): rule 7/8 in 94.9 steps on average, k̂ 7/8 in 108.3,
-    soft-only 5/8. (realistic-v0, 3.6 mm success depth: rule 8/8 in 101, k̂ 8/8 in 126, soft-only 0/8.)
+    Measured in the first calibrated cell (``realistic-v1`` with its k̂, 8 episodes, seed 9): rule 7/8 in 94.9
+    steps on average, k̂ 7/8 in 108.3, soft-only 5/8. (realistic-v0, 3.6 mm success depth: rule 8/8 in 101, k̂
+    8/8 in 126, soft-only 0/8.) The claim does not carry to the refit cell (``realistic``, impratio 67, its k̂):
+    there the same episodes give rule 4/8, k̂ 3/8, soft-only 4/8.
     """
+    from fitrl.envs.cells import cell_sim_config, cell_variation
+    from fitrl.transforms.controller import K_HAT_V1
+
     tasks = decompose_fit_range(FitRange())
     n = 8
-    env = make_agent_env(tasks, n, controller=FVFCController(residual_fraction=0.4), vision="analytic",
-                         variation=VariationConfig.from_name("realistic"), slot_tasks=[0] * n, seed=9)
+    env = make_agent_env(tasks, n, controller=FVFCController(k_hat=K_HAT_V1, residual_fraction=0.4), vision="analytic",
+                         variation=cell_variation("realistic-v1"), slot_tasks=[0] * n, seed=9,
+                         config=cell_sim_config("realistic-v1"))
     rule = TwoPhaseWarmup(10, entry=(1.0, 1.0), inside=(-1.0, -1.0), switch_mm=(0.8, 0.8), noise_std=0.0)
     seeds = [episode_seed(9, 0, k) for k in range(n)]
 

@@ -42,7 +42,7 @@ import torch
 
 from fitrl.episodes.rollout import FILTERED_KEY, episode_seed, evaluate_tasks, rollout_steps, zero_policy
 from fitrl.common.provenance import write_and_print
-from fitrl.envs import FitRange, VariationConfig, decompose_fit_range
+from fitrl.envs import FitRange, SimConfig, VariationConfig, decompose_fit_range
 from fitrl.envs.tasks import Task, batch_groups
 from fitrl.evaluation.force_metrics import force_means
 from fitrl.episodes import actor_policy, make_policy_env
@@ -100,14 +100,16 @@ def landing_policy(fraction: float, entry: float, switch_mm: float) -> Callable:
     return schedule_policy(action_for(entry, fraction), action_for(0.0, fraction), switch_mm, DEPTH_KEYS["observed"])
 
 
-def constant_env(mode: str, gains: torch.Tensor, variation: VariationConfig, seed: int, fraction: float = 0.4):
+def constant_env(mode: str, gains: torch.Tensor, variation: VariationConfig, seed: int, fraction: float = 0.4,
+                 config: SimConfig | None = None):
     """``make_env`` for :func:`evaluate_tasks`: ``"constant"`` (FVFC-CP's law with ``gains``), ``"fbcc"``
-    (FBCC's with its nine ``gains``), or ``"fvfc"``: the residual FVFC around k̂ (``fraction``) that a
-    schedule policy drives (``gains`` unused)."""
+    (FBCC's with its nine ``gains``), or ``"fvfc"``: the residual FVFC around ``gains`` (k̂, ``fraction``)
+    that a schedule policy drives; in ``config`` (default: the default cell's :class:`SimConfig`)."""
     def make_env(ts, n, slot_tasks):
-        ctrl = FVFCController(mode=mode, k_hat=gains) if mode != "fvfc" else FVFCController(residual_fraction=fraction)
+        ctrl = (FVFCController(mode=mode, k_hat=gains) if mode != "fvfc"
+                else FVFCController(k_hat=gains, residual_fraction=fraction))
         return make_agent_env(ts, n, controller=ctrl, vision="analytic", variation=variation,
-                              slot_tasks=slot_tasks, seed=seed)
+                              slot_tasks=slot_tasks, seed=seed, config=config)
     return make_env
 
 

@@ -333,6 +333,9 @@ def oracle(results: Path) -> list[str]:
 
 
 CALIBRATION = "calibrate_cell.json"
+#: the calibrations rendered, newest first: result file, the cell it wrote, what it held
+CALIBRATIONS = ((CALIBRATION, "realistic", "every parameter free"),
+                ("calibrate_cell_v1.json", "realistic-v1", "the first fit, `impratio` held at 1"))
 
 
 def _num(x: Any) -> str:
@@ -342,17 +345,26 @@ def _num(x: Any) -> str:
 
 
 def calibration(results: Path) -> list[str]:
-    """The cell calibration (``calibrate_cell.json``): fitted values beside their bounds, the fit table paper vs
-    fitrl with residuals, and the sensitivity ranking. Nothing when the file is absent."""
-    if not (results / CALIBRATION).is_file():
-        return []
-    d = _load(results, CALIBRATION)
+    """The cell calibrations (:data:`CALIBRATIONS`): each one's fitted values beside their bounds, the fit table
+    paper vs fitrl with residuals, the sensitivity ranking, and the seeded gain searches on the cell it wrote.
+    Nothing for a file that is absent."""
+    out: list[str] = []
+    for name, cell, held in CALIBRATIONS:
+        if (results / name).is_file():
+            out += _calibration(results, name, cell, held)
+    return out
+
+
+def _calibration(results: Path, name: str, cell: str, held: str) -> list[str]:
+    d = _load(results, name)
     b = d["best"]
-    out = ["## The cell calibration (FVFC-CP with k̂ against the paper's FVFC-CP rows)", "",
-           f"{source(CALIBRATION, d)}: `{d['provenance']['command']}`; {d['budget']['evaluated']} candidate cells at "
+    out = [f"## The cell calibration `{cell}` ({held}; FVFC-CP with k̂ against the paper's FVFC-CP rows)", "",
+           f"{source(name, d)}: `{d['provenance']['command']}`; {d['budget']['evaluated']} candidate cells at "
            f"{d['budget']['trials']} trials per subtask, the fit re-run at {d['budget']['final_trials']} on fresh seeds. "
            f"Objective (mean squared tolerance-scaled residual): {b['objective_final']:.2f} fitted, "
-           f"{d['v0']['objective_final']:.2f} for the cell before (`realistic-v0`).", ""]
+           f"{d['v0']['objective_final']:.2f} for the cell before (`realistic-v0`)."
+           + ("" if f"benchmarks/results/{name}" in d["provenance"]["command"] else
+              f" The file its command wrote was renamed `{name}` when a later fit became `realistic`."), ""]
     out += table(["parameter", "bounds", "before (v0)", "fitted", "unit"],
                  [[q["name"], f"[{q['lo']:g}, {q['hi']:g}]", f"{q['v0']:g}", f"{q['fitted']:.4g}", q["unit"] or "–"]
                   for q in d["parameters"]])
@@ -371,12 +383,29 @@ def calibration(results: Path) -> list[str]:
                           for side in ("minus", "plus") if e.get(side))
         rows.append([e["parameter"], f"{e['step']:.3g}", _num(e["max_objective_change"]), moved])
     out += table(["parameter", "step", "max objective change", "most moved"], rows)
+    suffix = "" if cell == "realistic" else "_" + cell.removeprefix("realistic-")
+    searches = [f for f in (results / f"gain_search_{m}_realistic{suffix}.json" for m in ("fvfc-cp", "fbcc"))
+                if f.is_file()]
+    if searches:
+        out += [f"The seeded constant-gain search on `{cell}` (`benchmarks/tools/gain_search.py`), on its hold-out: the "
+                "chosen set and a reference (FVFC-CP: the k̂ the calibration held, `default_k_hat`; FBCC: the "
+                "search's centre, `prior`):", ""]
+        out += table(["file", "method", "best set T1 / T2 / T3 / T4 (%)", "mean", "reference (%)"],
+                     [_search_row(f) for f in searches])
     return out
+
+
+def _search_row(f: Path) -> list[str]:
+    g = json.loads(f.read_text())
+    h = g["holdout"]
+    ref = "default_k_hat" if g["method"] == "fvfc-cp" else "prior"
+    return [source(f.name, g), g["method"], ints(h["best"]["per_task"][t] for t in SUBTASKS),
+            pct(h["best"]["mean_success"]), f"{ref}: {ints(h[ref]['per_task'][t] for t in SUBTASKS)}"]
 
 
 FRICTION = "friction_hardness.json"
 #: the seeded constant-gain searches on the cell with harder friction (``gain_search --impratio X``)
-FRICTION_SEARCHES = "gain_search_*_realistic_impratio*.json"
+FRICTION_SEARCHES = "gain_search_*_realistic_v1_impratio*.json"
 
 
 def friction_hardness(results: Path) -> list[str]:
@@ -404,16 +433,12 @@ def friction_hardness(results: Path) -> list[str]:
     searches = sorted(results.glob(FRICTION_SEARCHES))
     if searches:
         out += ["The seeded constant-gain search (`benchmarks/tools/gain_search.py`, same budget as on the cell) "
-                "re-run at a harder friction; on the search's hold-out, the chosen set and a reference (FVFC-CP: the "
-                "cell's k̂, `default_k_hat`; FBCC: the search's centre, `prior`):", ""]
+                "re-run on `realistic-v1` at a harder friction; on the search's hold-out, the chosen set and a reference "
+                "(FVFC-CP: that cell's k̂, `K_HAT_V1`, then `default_k_hat`; FBCC: the search's centre, `prior`):", ""]
         rows = []
         for f in searches:
-            g = json.loads(f.read_text())
-            h = g["holdout"]
-            ref = "default_k_hat" if g["method"] == "fvfc-cp" else "prior"
-            rows.append([source(f.name, g), g["method"], f"{g['impratio']:g}",
-                         ints(h["best"]["per_task"][t] for t in SUBTASKS), pct(h["best"]["mean_success"]),
-                         f"{ref}: {ints(h[ref]['per_task'][t] for t in SUBTASKS)}"])
+            row = _search_row(f)
+            rows.append([*row[:2], f"{json.loads(f.read_text())['impratio']:g}", *row[2:]])
         out += table(["file", "method", "impratio", "best set T1 / T2 / T3 / T4 (%)", "mean", "reference (%)"],
                      rows)
     return out

@@ -159,7 +159,7 @@ def rollout_steps(env, policy: Policy, td: TensorDictBase | None = None, max_ste
         >>> for s in rollout_steps(env, lambda td: td.set("action", push)):
         ...     depth = s.td["next", "privileged", "depth"][s.live]          # only the running episodes
         >>> s.t + 1, env.config.episode.min_steps(), bool(s.td["next", "info", "success"].all())  # the fastest
-        (73, 73, True)
+        (80, 80, True)
     """
     base = getattr(env, "base_env", env)
     if max_steps is None:
