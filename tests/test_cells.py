@@ -139,3 +139,28 @@ def test_fitrl_evaluate_runs_the_named_cell(capsys, monkeypatch):
     with pytest.raises(SystemExit) as e:
         main(["evaluate", "--method", "fvfc-cp", "--cell", "ideal"])
     assert e.value.code == 2 and "realistic-v0" in capsys.readouterr().err
+
+
+def test_an_actors_cell_is_resolved_from_its_meta():
+    """A run names its cell and, since the refit, records the cell's values: a run trained before the refit (no
+    values, ``realistic`` with the first fit's H) is evaluated in ``realistic-v1``; recorded values pick the cell
+    that has them; values no cell has are refused by name."""
+    from fitrl.episodes.policy_env import meta_cell
+
+    first_h = cell_values("realistic-v1")["success_depth_mm"]
+    assert meta_cell({"env": {"cell": "realistic", "episode": {"success_depth_mm": first_h}}}) == "realistic-v1"
+    assert meta_cell({"env": {"cell": "realistic", "episode": {"success_depth_mm": 3.049}}}) == "realistic"
+    assert meta_cell({"env": {"cell": "realistic", "cell_values": cell_values("realistic")}}) == "realistic"
+    assert meta_cell({"env": {"cell": "realistic", "cell_values": cell_values("realistic-v1")}}) == "realistic-v1"
+    odd = {**cell_values("realistic"), "impratio": 2.0}
+    with pytest.raises(ValueError, match=r"trained in cell 'realistic' with values .*'impratio': 2.0.*which no cell has"):
+        meta_cell({"env": {"cell": "realistic", "cell_values": odd}})
+
+
+def test_a_new_run_records_its_cells_values(tmp_path):
+    from fitrl.training.config import load_config
+    from fitrl.training.factory import actor_meta, make_task_setup
+
+    cfg = load_config("tiny", overrides=["env.cell=realistic-v1"])
+    meta = actor_meta(cfg, make_task_setup(cfg), (5, 30), 10)
+    assert meta["env"]["cell"] == "realistic-v1" and meta["env"]["cell_values"] == cell_values("realistic-v1")

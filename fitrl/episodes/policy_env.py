@@ -37,7 +37,7 @@ from torchrl.envs import ExplorationType, TransformedEnv, set_exploration_type
 
 from fitrl.envs.config import EpisodeConfig, SimConfig
 from fitrl.envs.tasks import FitRange, Task, decompose_fit_range
-from fitrl.envs.cells import cell_sim_config, cell_variation
+from fitrl.envs.cells import CELL_NAMES, cell_sim_config, cell_values, cell_variation
 from fitrl.envs.variation import VariationConfig
 from fitrl.episodes.rollout import Policy
 from fitrl.transforms.agent_env import make_agent_env
@@ -93,11 +93,42 @@ def controller_from_meta(meta: dict) -> FVFCController:
 
 #: the cell of an actor whose meta names none: it was trained before cells were named (fitrl.envs.cells)
 LEGACY_CELL = "realistic-v0"
+#: the cell an actor that names ``realistic`` but records no cell values was trained in when its recorded success
+#: depth is this one's: it was trained before the refit made the first fit ``realistic-v1``
+FIRST_FIT_CELL = "realistic-v1"
 
 
 def meta_cell(meta: dict) -> str:
-    """The cell (:mod:`fitrl.envs.cells`) the actor was trained in: ``meta["env"]["cell"]``, else ``realistic-v0``."""
-    return str(meta.get("env", {}).get("cell") or LEGACY_CELL)
+    """The cell (:mod:`fitrl.envs.cells`) the actor was trained in.
+
+    ``meta["env"]["cell_values"]`` (written since the refit) decide: the named cell, or the one cell whose values
+    they are (a cell file refit since the run was trained); values no cell has are an error. A meta without them
+    names its cell (``realistic-v0`` if none); one that names ``realistic`` with the first fit's success depth
+    (2.699 mm, ``meta["env"]["episode"]``) was trained in the first fit, ``realistic-v1``.
+
+    Examples:
+        >>> meta_cell({"env": {}})
+        'realistic-v0'
+        >>> meta_cell({"env": {"cell": "realistic", "episode": {"success_depth_mm": 2.699}}})
+        'realistic-v1'
+    """
+    env = meta.get("env", {})
+    name = str(env.get("cell") or LEGACY_CELL)
+    values = env.get("cell_values")
+    if values is not None:
+        if name in CELL_NAMES and cell_values(name) == values:
+            return name
+        same = [c for c in CELL_NAMES if cell_values(c) == values]
+        if not same:
+            raise ValueError(f"the actor was trained in cell {name!r} with values {values}, which no cell has now "
+                             f"({', '.join(CELL_NAMES)}); restore its cell file")
+        return same[0]
+    depth = (env.get("episode") or {}).get("success_depth_mm")
+    first = cell_values(FIRST_FIT_CELL)["success_depth_mm"]
+    if name == "realistic" and depth is not None and abs(float(depth) - first) < 1e-9 \
+            and cell_values("realistic")["success_depth_mm"] != first:
+        return FIRST_FIT_CELL
+    return name
 
 
 def sim_config_from_meta(meta: dict) -> SimConfig:

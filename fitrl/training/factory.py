@@ -32,6 +32,7 @@ import fitrl
 from fitrl.collectors import TaskSelector, make_task_buffers
 from fitrl.collectors.factory import make_collector
 from fitrl.collectors.warmup import TwoPhaseWarmup
+from fitrl.envs.cells import cell_values
 from fitrl.envs.config import SimConfig
 from fitrl.envs.tasks import FitRange, Task, decompose_fit_range, sample_batch_fits
 from fitrl.envs.tolerances import chamfer_draw_of
@@ -230,7 +231,8 @@ def actor_meta(cfg: DictConfig, setup: TaskSetup, obs_shape, action_dim: int) ->
         "fit": {"range_mm": [float(x) for x in cfg.fit.range_mm], "n_subtasks": int(cfg.fit.n_subtasks),
                 "dr_distribution": str(cfg.fit.dr_distribution), "dr_sigma_mm": float(cfg.fit.dr_sigma_mm)},
         "controller": controller_settings(cfg, setup),
-        "env": {"cell": str(cfg.env.cell), "vision": str(cfg.env.vision), "variation": str(cfg.env.variation),
+        "env": {"cell": str(cfg.env.cell), "cell_values": cell_values(str(cfg.env.cell)),
+                "vision": str(cfg.env.vision), "variation": str(cfg.env.variation),
                 "variation_overrides": to_container(cfg.env.variation_overrides) or {},
                 "frames": int(cfg.env.frames), "episode": episode_mm(cfg)},
         "seed": int(cfg.seed),
