@@ -41,7 +41,7 @@ controller:            # Eq. 14 (fitrl.transforms.controller; docs/method.md §3
   law: fvfc            # mtsac | sac | dr: fvfc (Eqs. 7-9, the paper) | fbcc (beyond the paper: the same residual on FBCC's 9 gains around configs/gains/fbcc.yaml, as MDRL's; k_hat unused); algo=mdrl: mdrl.controller picks
   k_hat: null          # 10 gains inside Table 2's bounds; null: DEFAULT_K_HAT (FVFC-CP). mdrl with mdrl.controller=fvfc_kv0 uses k_hat[:6] and k_V = 0
   action_map: residual # residual (k-hat + a x fraction x half range, clipped) | bounds (a = -1/0/+1 at low/k-hat/high)
-  residual_fraction: 0.4  # residual map, in (0, 1]: a in [-1, 1] spans k-hat +- this fraction of each half-range (0.4: k_Fz in [2.2e-6, 1.42e-5] around the calibrated k-hat); why 0.4: docs/learning.md, "Residual range"
+  residual_fraction: 0.4  # residual map, in (0, 1]: a in [-1, 1] spans k-hat +- this fraction of each half-range (0.4: k_Fz in [0, 1.17e-5] around the calibrated k-hat; the first fit's: [2.2e-6, 1.42e-5]); why 0.4: docs/learning.md, "Residual range"
 
 mdrl:                  # algo=mdrl only (fitrl.transforms.mdrl; docs/method.md §4)
   controller: fbcc     # fbcc (after [16]: SAC on FBCC's 9 gains, residual around configs/gains/fbcc.yaml mapped into FBCC's gain box) | fvfc_kv0 (fitrl <= 0.3: the FVFC with k_V = 0, 6 gains)
@@ -90,8 +90,8 @@ collection:            # docs/method.md §5.5
   warmup_noise: 0.1    # std of the Gaussian action noise around a = 0 (k-hat) during warm-up
   warmup_policy: two_phase  # two_phase (fitrl.collectors.warmup: random soft-rim / stiff-inside k_Fz schedules) | noise (k-hat + noise)
   warmup_two_phase:    # two_phase: per-episode ranges, action units / mm of the robot's depth estimate
-    entry: [0.5, 1.0]  # a_Fz until the switch (soft landing: k_Fz 1.12e-5..1.42e-5)
-    inside: [-1.0, -0.5]  # a_Fz after it (stiff push: k_Fz 2.2e-6..5.2e-6)
+    entry: [0.5, 1.0]  # a_Fz until the switch (soft landing: k_Fz 8.7e-6..1.17e-5)
+    inside: [-1.0, -0.5]  # a_Fz after it (stiff push: k_Fz 0..2.7e-6)
     switch_mm: [0.4, 1.2]
   backend: local       # local (in this process) | ray (Ray workers through TorchRL's RayCollector; pip install 'fitrl[ray]', docs/ray.md)
   workers: 1           # ray: collector workers (1 CPU each), each stepping num_envs / workers slots with its own seed
