@@ -485,6 +485,9 @@ def hard_friction_training(results: Path) -> list[str]:
 
 ROBUST_RUN = "robust_run.json"
 TABLE3_SEEDS = "seeds_calibrated_mdrl.json"
+#: every Table 3 over seeds, newest cell first: result file, the cell it was measured in
+TABLE3_SEEDS_FILES = (("seeds_impratio_mdrl.json", "the calibrated cell (`realistic`, `impratio` fitted)"),
+                      (TABLE3_SEEDS, "the first calibration (`realistic-v1`)"))
 #: Table 3's order (paper §4.3) and where each method's success sits in ``TABLE3_SEEDS``
 TABLE3_ORDER = (("fbcc", "FBCC"), ("mdrl", "MDRL"), ("fvfc-cp", "FVFC-CP"), ("fvfc-mtrl", "FVFC-MTRL"),
                 ("fvfc-mtrl-pd", "FVFC-MTRL-PD"))
@@ -506,19 +509,25 @@ def robust_run(results: Path) -> list[str]:
 
 
 def table3_seeds(results: Path) -> list[str]:
-    """Table 3 over seeds in the refit cell (``TABLE3_SEEDS``): every method's success per subtask (the mean
+    """Table 3 over seeds in each cell (:data:`TABLE3_SEEDS_FILES`): every method's success per subtask (the mean
     over seeds and the range; the constant baselines are one evaluation), beside the paper's mean, and
-    whether the paper's order holds on the means. Nothing when the file is absent."""
-    if not (results / TABLE3_SEEDS).is_file():
-        return []
-    d = _load(results, TABLE3_SEEDS)
+    whether the paper's order holds on the means. Nothing for a file that is absent."""
+    out: list[str] = []
+    for name, where in TABLE3_SEEDS_FILES:
+        if (results / name).is_file():
+            out += _table3_seeds(results, name, where)
+    return out
+
+
+def _table3_seeds(results: Path, name: str, where: str) -> list[str]:
+    d = _load(results, name)
     seeds, p = d["seeds"], d["provenance"]
     per = {"fvfc-mtrl": {s: r["teacher"] for s, r in seeds.items()},
            "fvfc-mtrl-pd": {s: r["student"] for s, r in seeds.items()},
            "mdrl": {s: r["mdrl"] for s, r in seeds.items()}}
     per |= {m: {"–": d["baselines"][m]} for m in ("fbcc", "fvfc-cp")}
-    out = ["## Table 3 over seeds in the refit cell", "",
-           f"{source(TABLE3_SEEDS, d)}: `{p['command']}`. {d['trials_per_task']} episodes per cell, evaluation "
+    out = [f"## Table 3 over seeds in {where}", "",
+           f"{source(name, d)}: `{p['command']}`. {d['trials_per_task']} episodes per cell, evaluation "
            f"seed {d['eval_seed']}; learned methods on {len(seeds)} seeds (the constant gains are one evaluation). "
            "Per subtask the mean over seeds, then the lowest and highest seed's T1–T4 mean.", ""]
     rows, means = [], {}
