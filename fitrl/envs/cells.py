@@ -9,11 +9,12 @@ names each with its bounds and their source; ``benchmarks/tools/calibrate_cell.p
 those bounds, so that FVFC-CP with the constant gains k̂ reproduces the paper's FVFC-CP rows (Table 3
 success and reward per subtask, Tables 4–5 maxima and steps) and writes ``configs/cells/<name>.yaml``.
 
-Cells (:data:`CELL_NAMES`): ``realistic`` — the calibrated cell (``configs/cells/realistic.yaml``), the
-default of training and evaluation; ``realistic-v0`` — the cell before the calibration (every parameter
-at its :attr:`CellParameter.v0` value), kept selectable by name; ``realistic-hard-friction`` — a probe, not
-a fit: ``realistic`` with the friction constraint at its hardest (``impratio`` 100, :data:`DERIVED_CELLS`),
-where the constant gains no longer recover a peg that stands on the top face
+Cells (:data:`CELL_NAMES`): ``realistic`` — the calibrated cell, every parameter fitted
+(``configs/cells/realistic.yaml``), the default of training and evaluation; ``realistic-v1`` — the first
+calibration, which held ``impratio`` at 1 (``configs/cells/realistic-v1.yaml``); ``realistic-v0`` — the cell
+before any calibration (every parameter at its :attr:`CellParameter.v0` value); ``realistic-hard-friction`` —
+a probe, not a fit: ``realistic-v1`` with the friction constraint at its hardest (``impratio`` 100,
+:data:`DERIVED_CELLS`), where the constant gains no longer recover a peg that stands on the top face
 (``benchmarks/studies/friction_hardness.py``).
 
 Examples:
@@ -82,7 +83,8 @@ CELL_PARAMETERS: tuple[CellParameter, ...] = (
     CellParameter("impratio", *IMPRATIO_RANGE, 1.0, "",
                   "the friction constraint's hardness, MuJoCo's elliptic-cone option/impratio: 1 is MuJoCo's default "
                   "(a contact loaded below μ·F_n still creeps); 100 is what MuJoCo Menagerie's legged robots use to "
-                  "limit slip; parts that stick below μ·F_n (stiction) lie towards it. Not fitted yet: 1 in realistic"),
+                  "limit slip; parts that stick below μ·F_n (stiction) lie towards it. Fitted: 67.1 in realistic "
+                  "(realistic-v1 held it at 1)"),
     CellParameter("sensor_lever_mm", 30.0, 80.0, 40.0, "mm",
                   "F/T sensor origin O_S above the peg bottom: the 5 mm peg, an SMC pad with its fitting (15–40 mm) "
                   "and the sensor's adapter; the paper's Tables 4–5 moments are 48–60 mm × the lateral force for "
