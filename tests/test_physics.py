@@ -18,6 +18,16 @@ def aligned():
     return run_physics_check(CLEARANCE + INTERFERENCE)
 
 
+@pytest.fixture(scope="module")
+def soft_interference():
+    """The aligned interference descents at MuJoCo's default friction hardness (impratio 1, the first fit's)."""
+    from dataclasses import replace
+
+    from fitrl.envs.config import ContactConfig, SimConfig
+
+    return run_physics_check(INTERFERENCE, config=replace(SimConfig(), contact=ContactConfig(impratio=1.0)))
+
+
 def test_aligned_clearance_reaches_depth_without_side_force(aligned):
     for c in aligned["cases"][: len(CLEARANCE)]:
         assert c["outcome"] == "success", c
@@ -65,7 +75,7 @@ def test_tilted_start_still_behaves():
         assert 1e-3 < c["max_moment_nm"] < 1e-2, c
 
 
-def test_entry_peak_stays_at_the_sliding_force(aligned):
+def test_entry_peak_stays_at_the_sliding_force(aligned, soft_interference):
     """Test the entry peak, not only the sliding force (docs/simulator.md, "Hole and peg construction").
     With the peg's rounded 30 µm bottom edge (GeometryConfig.peg_edge_break) the peak F'_z of an
     aligned descent through the 0.1 mm chamfer is the sliding force at MuJoCo's default friction
@@ -73,12 +83,9 @@ def test_entry_peak_stays_at_the_sliding_force(aligned):
     f = -0.01 / -0.02 / -0.03 / -0.04 mm (a sharp peg corner: 1.27 / 2.51 / 3.75 N peaks). In the calibrated
     cell (impratio 67.1) the harder friction adds a breakaway peak on the tighter fits, below the 5 N axial
     limit: 1.21 / 2.01 / 3.08 / 4.15 N against 1.21 / 1.94 / 2.68 / 3.42 N (up to +21 %)."""
-    from dataclasses import replace
+    from fitrl.envs.config import SimConfig
 
-    from fitrl.envs.config import ContactConfig, SimConfig
-
-    soft = run_physics_check(INTERFERENCE, config=replace(SimConfig(), contact=ContactConfig(impratio=1.0)))
-    for c in soft["cases"]:
+    for c in soft_interference["cases"]:
         assert c["max_axial_force_n"] <= 1.08 * c["axial_force_n"] + 0.02, c
         assert c["peg_edge_break_mm"] == pytest.approx(0.03) and c["chamfer_mm"] == pytest.approx(0.1)
     assert SimConfig().contact.impratio > 10
@@ -103,17 +110,16 @@ def test_impratio_reaches_the_model_and_is_bounded():
             ContactConfig(impratio=bad)
 
 
-def test_harder_friction_keeps_the_interference_force_of_the_contact_calibration():
+def test_harder_friction_keeps_the_interference_force_of_the_contact_calibration(soft_interference):
     """impratio 100 (the allowed top) moves the interference force slope by under 10 %, so it leaves the
     contact calibration (the aligned descents) against impratio 1 as it is (measured: 70.9 -> 73.8 N/mm)."""
     from dataclasses import replace
 
     from fitrl.envs.config import ContactConfig, SimConfig
 
-    soft = run_physics_check(INTERFERENCE, config=replace(SimConfig(), contact=ContactConfig(impratio=1.0)))
     hard = run_physics_check(INTERFERENCE, config=replace(SimConfig(), contact=ContactConfig(impratio=100.0)))
     assert all(c["outcome"] == "success" for c in hard["cases"])
-    ratio = hard["fit"]["slope_n_per_mm"] / soft["fit"]["slope_n_per_mm"]
+    ratio = hard["fit"]["slope_n_per_mm"] / soft_interference["fit"]["slope_n_per_mm"]
     assert 1.0 < ratio < 1.1, ratio
 
 
