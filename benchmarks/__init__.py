@@ -9,10 +9,20 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["RESULTS", "ROOT"]
+__all__ = ["RESULTS", "ROOT", "cell_suffix"]
 
 #: the repository root (``benchmarks/`` lives directly in it)
 ROOT: Path = Path(__file__).resolve().parent.parent
 
 #: where every script writes its current result JSON (one file per script and setting)
 RESULTS: Path = ROOT / "benchmarks" / "results"
+
+
+def cell_suffix(cell: str) -> str:
+    """The part of a result file's name that names a cell other than the default ``realistic``.
+
+    Examples:
+        >>> cell_suffix("realistic"), cell_suffix("realistic-v1")
+        ('', '_v1')
+    """
+    return "" if cell == "realistic" else "_" + cell.removeprefix("realistic-")

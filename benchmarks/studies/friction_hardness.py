@@ -36,9 +36,9 @@ from fitrl.envs.cells import cell_values, sim_config_for
 from fitrl.envs.config import IMPRATIO_RANGE
 from fitrl.evaluation.physics_check import run_physics_check
 from fitrl.report.paper_numbers import TABLE3
+from fitrl.transforms.controller import K_HAT_V1
 from benchmarks import RESULTS
 from benchmarks.reproduce.physics import FITS_MM
-from fitrl.transforms.controller import K_HAT_V1
 from benchmarks.tools.calibrate_cell import measure, objective
 
 RESULT = RESULTS / "friction_hardness.json"

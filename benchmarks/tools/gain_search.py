@@ -54,7 +54,7 @@ from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_FBCC, DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_HIGH, FBCC_LOW, FBCC_PRIOR, FBCCController
 from fitrl.transforms.methods import gains_file
-from benchmarks import RESULTS, ROOT
+from benchmarks import RESULTS, ROOT, cell_suffix
 
 SEED_DEFAULT = 0  # --seed
 
@@ -253,7 +253,7 @@ def main(argv: list[str] | None = None) -> None:
         out["default_k_hat"] = ref_rows["default_k_hat"]
     result = Path(args.result) if args.result and args.result != "-" else RESULTS / (
         f"gain_search_{args.method}_{args.variation}{'' if args.vision == 'analytic' else '_' + args.vision}"
-        f"{'' if args.cell == 'realistic' else '_' + args.cell.removeprefix('realistic-')}"
+        f"{cell_suffix(args.cell)}"
         f"{'' if args.impratio is None else f'_impratio{args.impratio:g}'}.json")
     if args.write_gains:
         out["gains_file"] = str(write_gains_file(out, result))

@@ -23,7 +23,7 @@ from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
-from benchmarks import RESULTS, ROOT
+from benchmarks import RESULTS, ROOT, cell_suffix
 from fitrl.report.paper_numbers import TABLE3
 
 __all__ = ["DOC", "main", "render"]
@@ -383,9 +383,8 @@ def _calibration(results: Path, name: str, cell: str, held: str) -> list[str]:
                           for side in ("minus", "plus") if e.get(side))
         rows.append([e["parameter"], f"{e['step']:.3g}", _num(e["max_objective_change"]), moved])
     out += table(["parameter", "step", "max objective change", "most moved"], rows)
-    suffix = "" if cell == "realistic" else "_" + cell.removeprefix("realistic-")
-    searches = [f for f in (results / f"gain_search_{m}_realistic{suffix}.json" for m in ("fvfc-cp", "fbcc"))
-                if f.is_file()]
+    names = (f"gain_search_{m}_realistic{cell_suffix(cell)}.json" for m in ("fvfc-cp", "fbcc"))
+    searches = [results / n for n in names if (results / n).is_file()]
     if searches:
         out += [f"The seeded constant-gain search on `{cell}` (`benchmarks/tools/gain_search.py`), on its hold-out: the "
                 "chosen set and a reference (FVFC-CP: the k̂ the calibration held, `default_k_hat`; FBCC: the "

@@ -116,13 +116,11 @@ def meta_cell(meta: dict) -> str:
     name = str(env.get("cell") or LEGACY_CELL)
     values = env.get("cell_values")
     if values is not None:
-        if name in CELL_NAMES and cell_values(name) == values:
-            return name
         same = [c for c in CELL_NAMES if cell_values(c) == values]
         if not same:
             raise ValueError(f"the actor was trained in cell {name!r} with values {values}, which no cell has now "
                              f"({', '.join(CELL_NAMES)}); restore its cell file")
-        return same[0]
+        return name if name in same else same[0]
     depth = (env.get("episode") or {}).get("success_depth_mm")
     first = cell_values(FIRST_FIT_CELL)["success_depth_mm"]
     if name == "realistic" and depth is not None and abs(float(depth) - first) < 1e-9 \
