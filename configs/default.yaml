@@ -38,8 +38,8 @@ reward:                # beyond the paper's Eq. 15 (fitrl.envs.margin; docs/meth
   margin_start: 0.7    # in [0, 1): the share of each bound below which the term pays nothing
 
 controller:            # Eq. 14 (fitrl.transforms.controller; docs/method.md §3.5)
-  law: fvfc            # mtsac | sac | dr: fvfc (Eqs. 7-9, the paper) | fbcc (beyond the paper: the same residual on FBCC's 9 gains around configs/gains/fbcc.yaml, as MDRL's; k_hat unused); algo=mdrl: mdrl.controller picks
-  k_hat: null          # 10 gains inside Table 2's bounds; null: DEFAULT_K_HAT (FVFC-CP). mdrl with mdrl.controller=fvfc_kv0 uses k_hat[:6] and k_V = 0
+  law: fvfc            # mtsac | sac | dr: fvfc (Eqs. 7-9, the paper) | fbcc (beyond the paper: the same residual on FBCC's 9 gains around env.cell's tuned set (realistic: configs/gains/fbcc.yaml), as MDRL's; k_hat unused); algo=mdrl: mdrl.controller picks
+  k_hat: null          # 10 gains inside Table 2's bounds; null: env.cell's FVFC-CP k̂ (realistic: DEFAULT_K_HAT; fitrl.transforms.cell_gains). mdrl with mdrl.controller=fvfc_kv0 uses k_hat[:6] and k_V = 0
   action_map: residual # residual (k-hat + a x fraction x half range, clipped) | bounds (a = -1/0/+1 at low/k-hat/high)
   residual_fraction: 0.4  # residual map, in (0, 1]: a in [-1, 1] spans k-hat +- this fraction of each half-range (0.4: k_Fz in [0, 1.17e-5] around the calibrated k-hat; the first fit's: [2.2e-6, 1.42e-5]); why 0.4: docs/learning.md, "Residual range"
 

@@ -211,7 +211,7 @@ def test_missing_or_unknown_gains_file_names_the_baseline(tmp_path, monkeypatch)
     (tmp_path / "gains" / "fbcc.yaml").write_text("gains: {k_Fx: 0.0}\n")
     with pytest.raises(ValueError, match="expected 'gains' with exactly"):
         tuned_gains("fbcc")
-    assert set(TUNED_BASELINES) == {"fbcc"}
+    assert set(TUNED_BASELINES) == {"fvfc-cp", "fbcc"}
 
 
 def test_method_fbcc_builds_the_fbcc_transform_with_fvfc_key_conventions():

@@ -31,7 +31,7 @@ def test_committed_fbcc_gains_are_what_the_tool_writes_from_the_committed_result
 
 def test_gains_from_cli_writes_the_file_and_refuses_a_result_of_the_wrong_method(tmp_path, monkeypatch, capsys):
     target = tmp_path / "gains" / "fbcc.yaml"
-    monkeypatch.setattr(gain_search, "gains_file", lambda method: target)
+    monkeypatch.setattr(gain_search, "gains_file", lambda method, cell="realistic": target)
     gain_search.main(["--gains-from", str(ROOT / RESULT)])
     assert target.read_text() == gains_file("fbcc").read_text()
     bad = tmp_path / "fvfc.json"
@@ -49,7 +49,7 @@ def test_seed_comes_from_the_result_or_its_command():
 
 def test_a_tiny_search_writes_its_result_and_gains_file(tmp_path, monkeypatch, capsys):
     target = tmp_path / "gains" / "fbcc.yaml"
-    monkeypatch.setattr(gain_search, "gains_file", lambda method: target)
+    monkeypatch.setattr(gain_search, "gains_file", lambda method, cell="realistic": target)
     result = tmp_path / "search.json"
     args = ["--method", "fbcc", "--sets", "2", "--local-sets", "0", "--trials", "1", "--refine", "1",
             "--refine-trials", "1", "--max-envs", "16", "--result", str(result), "--write-gains"]

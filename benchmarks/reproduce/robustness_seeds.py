@@ -130,7 +130,8 @@ def main(argv: list[str] | None = None) -> int:
 
     def evaluate(methods, run_dirs):
         return run_robustness(methods, {m: str(d) for m, d in run_dirs.items()}, args.trials, args.seed, variation,
-                              grid=grid, config=cell_sim_config(cell), variation_name="realistic", echo=_log)
+                              grid=grid, config=cell_sim_config(cell), variation_name="realistic", echo=_log,
+                              cell=cell)
 
     base = _cached(root / "robustness-fvfc-cp.json", key, lambda: evaluate(["fvfc-cp"], {}))["methods"]["fvfc-cp"]
     per_seed = {}

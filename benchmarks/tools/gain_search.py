@@ -20,15 +20,18 @@ Writes ``benchmarks/results/gain_search_<method>_<variation>[_ground_truth][_<ce
 "final_sets", "final_trials", "holdout_trials", "episodes"}, "best", "top", "references",
 "holdout", "best_per_task_success", "seed", "seconds"} (plus the older keys "sets", "trials",
 "refine_trials", and for FVFC-CP "default_k_hat"). ``--write-gains`` also writes the chosen set and
-the budget to ``configs/gains/<method>.yaml`` (FBCC; FVFC-CP's k̂ stays in code as the MTRL prior);
-``--gains-from RESULT_JSON`` writes that file from a saved result without searching (:func:`gains_yaml`:
-the committed ``configs/gains/fbcc.yaml`` is what it writes from
-``benchmarks/results/gain_search_fbcc_realistic.json``, checked by ``tests/test_gain_search.py``).
+the budget to the ``--cell``'s gains file (:mod:`fitrl.transforms.cell_gains`: ``configs/gains/<method>.yaml`` in
+the default cell, ``configs/gains/<cell>/<method>.yaml`` in another; in the default cell FVFC-CP's k̂ stays in
+code as the MTRL prior); ``--gains-from RESULT_JSON`` writes that file from a saved result of that cell without
+searching (:func:`gains_yaml`: the committed gains files are what it writes from their results, e.g.
+``configs/gains/fbcc.yaml`` from ``benchmarks/results/gain_search_fbcc_realistic.json``, checked by
+``tests/test_gain_search.py``).
 
 Usage:
     python -m benchmarks.tools.gain_search --method fbcc --sets 96 --trials 8 --refine-trials 50 --write-gains
     python -m benchmarks.tools.gain_search --method fvfc-cp --sets 96 --trials 8 --refine-trials 50
     python -m benchmarks.tools.gain_search --gains-from benchmarks/results/gain_search_fbcc_realistic.json
+    python -m benchmarks.tools.gain_search --gains-from benchmarks/results/gain_search_fvfc-cp_realistic_v1.json --cell realistic-v1
     python -m benchmarks.tools.gain_search --method fvfc-cp --impratio 100 --holdout-trials 100   # harder friction
 """
 
@@ -48,12 +51,12 @@ from fitrl.episodes.rollout import episode_seed, run_episodes, zero_policy
 from fitrl.common.io import read_json_object, write_text_atomic
 from fitrl.common.provenance import write_and_print
 from fitrl.envs import FitRange, decompose_fit_range
-from fitrl.envs.cells import CELL_NAMES, cell_sim_config, cell_variation
+from fitrl.envs.cells import CELL_NAMES, cell_sim_config, cell_values, cell_variation
 from fitrl.envs.config import IMPRATIO_RANGE
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import DEFAULT_FBCC, DEFAULT_K_HAT, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, FVFCController
 from fitrl.transforms.fbcc import FBCC_GAIN_NAMES, FBCC_HIGH, FBCC_LOW, FBCC_PRIOR, FBCCController
-from fitrl.transforms.methods import gains_file
+from fitrl.transforms.methods import DEFAULT_CELL, gains_file
 from benchmarks import RESULTS, ROOT, cell_suffix
 
 SEED_DEFAULT = 0  # --seed
@@ -125,28 +128,47 @@ def _seed(result: dict) -> int:
     return int(argv[argv.index("--seed") + 1]) if "--seed" in argv else SEED_DEFAULT
 
 
-def gains_yaml(result: dict, result_path: str | Path) -> str:
-    """The text of ``configs/gains/<method>.yaml`` for a search result (the JSON this script writes):
-    the chosen set (``best.gains``), the budget, the search's variation / vision / seed, the chosen set's
-    final per-subtask success and the result file it came from (``result_path``, relative to the repo)."""
+def gains_yaml(result: dict, result_path: str | Path, cell: str = DEFAULT_CELL) -> str:
+    """The text of cell ``cell``'s gains file (``configs/gains/[<cell>/]<method>.yaml``) for a search result (the
+    JSON this script writes): the chosen set (``best.gains``), the budget, the search's variation / vision / seed,
+    the chosen set's final per-subtask success and the result file it came from (``result_path``, relative to
+    the repo); another cell than the default is named in the file."""
     method, best = result["method"], result["best"]
     path = Path(result_path)
     if path.is_absolute() and path.is_relative_to(ROOT):
         path = path.relative_to(ROOT)
-    doc = {"method": method, "gains": best["gains"],
+    doc = {"method": method, **({} if cell == DEFAULT_CELL else {"cell": cell}), "gains": best["gains"],
            "search": {**result["budget"], "variation": result["variation"], "vision": result["vision"],
                       "seed": _seed(result), "final_per_task": best["per_task"], "result": path.as_posix()}}
+    flag = "" if cell == DEFAULT_CELL else f" --cell {cell}"
     head = (f"# {method} gains tuned by benchmarks/tools/gain_search.py (loaded by fitrl.transforms.methods.tuned_gains).\n"
-            f"# Re-tune: python -m benchmarks.tools.gain_search --method {method} --write-gains (see its docstring).\n")
+            f"# Re-tune: python -m benchmarks.tools.gain_search --method {method}{flag} --write-gains (see its docstring).\n")
     return head + yaml.safe_dump(doc, sort_keys=False)
 
 
-def write_gains_file(result: dict, result_path: str | Path, path: Path | None = None) -> Path:
-    """Write :func:`gains_yaml` to ``path`` (default ``configs/gains/<method>.yaml``); returns it."""
-    path = gains_file(result["method"]) if path is None else Path(path)
+def write_gains_file(result: dict, result_path: str | Path, path: Path | None = None,
+                     cell: str = DEFAULT_CELL) -> Path:
+    """Write :func:`gains_yaml` to ``path`` (default: cell ``cell``'s gains file of the method); returns it."""
+    path = gains_file(result["method"], cell) if path is None else Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic(path, gains_yaml(result, result_path))
+    write_text_atomic(path, gains_yaml(result, result_path, cell))
     return path
+
+
+def check_result_cell(result: dict, result_path: str | Path, cell: str) -> str | None:
+    """Why ``result`` is not a search of cell ``cell`` (None: it is): its ``cell`` key names the cell, or its file
+    name carries the cell's suffix (results renamed when their cell was renamed, e.g. ``_v1``); its recorded
+    ``impratio``, where it has one, is the cell's (a search run with ``--impratio`` is a probe, not the cell's)."""
+    stem, suffix = Path(result_path).stem, cell_suffix(cell)
+    other = [c for c in CELL_NAMES if c != cell and cell_suffix(c) and stem.endswith(cell_suffix(c))]
+    if other:
+        return f"its file name {Path(result_path).name} names cell {other[0]!r}, not {cell!r}"
+    if result.get("cell", DEFAULT_CELL) != cell and not (suffix and stem.endswith(suffix)):
+        return f"it is a search of cell {result.get('cell')!r}, not {cell!r}"
+    want = cell_values(cell)["impratio"]
+    if "impratio" in result and abs(float(result["impratio"]) - want) > 1e-9:
+        return f"it ran at impratio={result['impratio']:g}, not cell {cell!r}'s {want:g}"
+    return None
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -170,9 +192,10 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--impratio", type=float, default=None,
                    help="ContactConfig.impratio over the cell's (benchmarks/studies/friction_hardness.py; "
                         "the result gets an _impratio<X> suffix)")
-    p.add_argument("--write-gains", action="store_true", help="write configs/gains/<method>.yaml (fbcc only)")
+    p.add_argument("--write-gains", action="store_true", help="write --cell's gains file of the method "
+                   "(configs/gains/[<cell>/]<method>.yaml; FVFC-CP: another cell than realistic only)")
     p.add_argument("--gains-from", default=None, metavar="RESULT_JSON",
-                   help="no search: write configs/gains/<method>.yaml from a saved search result and exit")
+                   help="no search: write --cell's gains file from a saved search result of that cell and exit")
     p.add_argument("--result", default=None, help="where the JSON goes (default benchmarks/results/"
                    "gain_search_<method>_<variation>[_ground_truth].json; '-': print only)")
     args = p.parse_args(argv)
@@ -182,9 +205,15 @@ def main(argv: list[str] | None = None) -> None:
             result = read_json_object(src, "a result JSON written by python -m benchmarks.tools.gain_search")
         except (OSError, ValueError) as e:
             p.error(f"--gains-from={src}: {e}")
-        if result.get("method") == "fvfc-cp" or "best" not in result or "budget" not in result:
-            p.error(f"--gains-from={src}: expected a search result of method fbcc (keys method, best, budget)")
-        print(write_gains_file(result, src))
+        if result.get("method") not in ("fvfc-cp", "fbcc") or "best" not in result or "budget" not in result:
+            p.error(f"--gains-from={src}: expected a search result of method fvfc-cp or fbcc (keys method, best, budget)")
+        if result["method"] == "fvfc-cp" and args.cell == DEFAULT_CELL:
+            p.error(f"--gains-from={src}: FVFC-CP's k̂ in cell {DEFAULT_CELL!r} is DEFAULT_K_HAT in "
+                    "fitrl.transforms.controller (the MTRL prior); name another --cell")
+        why = check_result_cell(result, src, args.cell)
+        if why:
+            p.error(f"--gains-from={src}: {why}")
+        print(write_gains_file(result, src, cell=args.cell))
         return
     n_local = args.sets // 3 if args.local_sets is None else args.local_sets
     for name, v, lo in (("sets", args.sets, 2), ("trials", args.trials, 1), ("refine", args.refine, 1),
@@ -201,8 +230,9 @@ def main(argv: list[str] | None = None) -> None:
         if args.write_gains:
             p.error("--write-gains: configs/gains/ hold the cell's own gains; drop --impratio")
         sim = replace(sim, contact=replace(sim.contact, impratio=args.impratio))
-    if args.write_gains and args.method == "fvfc-cp":
-        p.error("--write-gains: FVFC-CP's k̂ is DEFAULT_K_HAT in fitrl.transforms.controller (the MTRL prior)")
+    if args.write_gains and args.method == "fvfc-cp" and args.cell == DEFAULT_CELL:
+        p.error(f"--write-gains: FVFC-CP's k̂ in cell {DEFAULT_CELL!r} is DEFAULT_K_HAT in fitrl.transforms.controller "
+                "(the MTRL prior); name another --cell")
     torch.set_num_threads(1)
     t0 = time.time()
     names, lo_t, hi_t, prior_t, refs = SPACES[args.method]
@@ -256,7 +286,7 @@ def main(argv: list[str] | None = None) -> None:
         f"{cell_suffix(args.cell)}"
         f"{'' if args.impratio is None else f'_impratio{args.impratio:g}'}.json")
     if args.write_gains:
-        out["gains_file"] = str(write_gains_file(out, result))
+        out["gains_file"] = str(write_gains_file(out, result, cell=args.cell))
     out["seconds"] = round(time.time() - t0, 1)
     write_and_print("-" if args.result == "-" else result, out, indent=2)
 

@@ -70,12 +70,12 @@ def _run(args: argparse.Namespace) -> int:
     if args.workers is not None and args.backend != "ray":  # ---- --backend / --workers (begin) ----
         raise ValueError(f"--workers {args.workers} is read by --backend ray only")
     if args.backend == "ray":
-        rows = _ray_rows(args, methods, tasks, variation, groups)
+        rows = _ray_rows(args, methods, tasks, variation, groups, cell)
     else:  # ---- --backend / --workers (end) ----
         for m in methods:
             cells, _ = evaluate_method(m, tasks, args.trials, args.seed, variation, vision=args.vision,
                                        run_dir=args.run, which=args.which, groups=groups,
-                                       config=None if method_spec(m).learned else config)
+                                       config=None if method_spec(m).learned else config, cell=cell)
             rows += [c.row() for c in cells]
     out = json_safe({"rows": rows})
     print(json.dumps(out, indent=2) if args.json else format_rows(out["rows"]))
@@ -109,7 +109,7 @@ def fit_tasks(fits_mm: list[float], chamfer_mm: float | None = None, deform_um: 
     return [Task(n, float(f) * 1e-3, None, geometry=dict(geometry)) for n, f in zip(names, fits_mm)]
 
 
-def _ray_rows(args: argparse.Namespace, methods, tasks, variation, groups) -> list[dict]:
+def _ray_rows(args: argparse.Namespace, methods, tasks, variation, groups, cell: str) -> list[dict]:
     """``--backend ray``: one cell per method on Ray workers; ``$RAY_ADDRESS`` joins that cluster, else a
     local one of ``--workers`` CPUs (fitrl.evaluation.ray_eval: the rows local evaluation gives)."""
     import os
@@ -117,7 +117,7 @@ def _ray_rows(args: argparse.Namespace, methods, tasks, variation, groups) -> li
     from fitrl.evaluation.ray_eval import EvalCell, evaluate_cells
 
     cells = [EvalCell(m, tuple(tasks), args.trials, args.seed, variation, vision=args.vision, run_dir=args.run,
-                      which=args.which, groups=None if groups is None else tuple(groups)) for m in methods]
+                      which=args.which, groups=None if groups is None else tuple(groups), cell=cell) for m in methods]
     results = evaluate_cells(cells, backend="ray", workers=args.workers, address=os.environ.get("RAY_ADDRESS") or None)
     return [c.row() for cells_of_method, _ in results for c in cells_of_method]
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
+from fitrl.envs.cells import cell_sim_config
 from fitrl.envs.config import SimConfig
 from fitrl.envs.tasks import Task
 from fitrl.envs.variation import VariationConfig
@@ -23,7 +24,7 @@ from fitrl.models.saved_actor import load_actor
 from fitrl.training.factory import ALGO_METHODS
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import FVFCController
-from fitrl.transforms.methods import method_spec
+from fitrl.transforms.methods import DEFAULT_CELL, method_spec
 
 
 def select_tasks(names: Sequence[str], all_tasks: Sequence[Task]) -> list[Task]:
@@ -53,14 +54,19 @@ def check_run_method(method: str, meta: dict, run_dir) -> None:
 def evaluate_method(method: str, tasks: Sequence[Task], trials: int, seed: int, variation: VariationConfig,
                     vision: str = "analytic", run_dir: str | None = None, which: str = "best", k_hat=None,
                     keep_traces: bool = False, max_envs: int = 200, groups: Sequence[str] | None = None,
-                    config: SimConfig | None = None) -> tuple[list[CellResult], list[EpisodeRecord]]:
+                    config: SimConfig | None = None, cell: str | None = None
+                    ) -> tuple[list[CellResult], list[EpisodeRecord]]:
     """Evaluate one method on ``tasks``; learned methods load their actor (and controller) from ``run_dir``.
 
     A multi-task actor (fvfc-mtrl) is given the task id, so ``tasks`` must be its training task list.
     A learned actor runs in the episode geometry it was trained in (its ``actor_meta.json``); a
-    constant method in ``config`` (default :class:`~fitrl.envs.config.SimConfig`).
+    constant method in cell ``cell`` (:mod:`fitrl.envs.cells`, default ``realistic``) with that cell's tuned
+    gains (unless ``k_hat`` is given), its episodes in ``config`` where given, else in the cell's
+    :class:`~fitrl.envs.config.SimConfig`.
     """
-    spec = method_spec(method, k_hat=k_hat)
+    spec = method_spec(method, k_hat=k_hat, cell=cell or DEFAULT_CELL)
+    if not spec.learned and config is None and cell is not None:
+        config = cell_sim_config(cell)
     if spec.learned:
         if run_dir is None:
             raise ValueError(f"method {method!r} is learned: give its run folder (--run RUN_DIR)")

@@ -60,6 +60,7 @@ class EvalCell:
     keep_traces: bool = False
     max_envs: int = 200
     groups: tuple[str, ...] | None = None
+    cell: str | None = None  # a constant method's cell (its gains and episodes); None: realistic
 
     def run(self) -> tuple[list[CellResult], list[EpisodeRecord]]:
         """Evaluate here (what a worker does)."""
@@ -67,7 +68,7 @@ class EvalCell:
                                vision=self.vision, run_dir=self.run_dir, which=self.which,
                                k_hat=None if self.k_hat is None else list(self.k_hat),
                                keep_traces=self.keep_traces, max_envs=self.max_envs,
-                               groups=None if self.groups is None else list(self.groups))
+                               groups=None if self.groups is None else list(self.groups), cell=self.cell)
 
     @property
     def label(self) -> str:

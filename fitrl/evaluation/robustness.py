@@ -144,9 +144,11 @@ EvaluateFn = Callable[..., tuple[list, list]]
 def run_robustness(methods: Sequence[str], runs: dict[str, str], trials: int, seed: int,
                    variation: VariationConfig, *, grid: RobustnessGrid | None = None, vision: str = "analytic",
                    config: SimConfig | None = None, variation_name: str = "",
-                   echo: Callable[[str], object] = lambda s: None, evaluate: EvaluateFn | None = None) -> dict:
+                   echo: Callable[[str], object] = lambda s: None, evaluate: EvaluateFn | None = None,
+                   cell: str | None = None) -> dict:
     """The report's dict (module doc's JSON contract) for ``methods``; ``runs``: method → run folder of each
-    learned one; ``config``: the constant methods' cell (a learned method runs in its own)."""
+    learned one; ``cell`` / ``config``: the constant methods' cell, its tuned gains and episodes (a learned
+    method runs in its own)."""
     from fitrl.evaluation.evaluate import evaluate_method
 
     evaluate = evaluate or evaluate_method
@@ -173,7 +175,7 @@ def run_robustness(methods: Sequence[str], runs: dict[str, str], trials: int, se
         echo(f"robustness: {m} on {len(cells) + len(offsets)} cells x {trials} trials")
         learned = method_spec(m).learned
         res, _ = evaluate(m, cells + offsets, trials, seed, variation, vision=vision, run_dir=runs.get(m),
-                          config=None if learned else config)
+                          config=None if learned else config, cell=None if learned else cell)
         rows = {c.task: c.row() for c in res}
         out["methods"][m] = _summary(grid, rows, cells, offsets)
     base = out["methods"].get("fvfc-cp")
@@ -215,6 +217,6 @@ def robustness_of_runs(runs: dict[str, str], trials: int, seed: int, *, variatio
         cell = meta_cell(read_meta(runs["fvfc-mtrl-pd"])) if "fvfc-mtrl-pd" in runs else "realistic"
     methods = [m for m in ("fvfc-mtrl-pd", "dr") if m in runs] + ["fvfc-cp"]
     res = run_robustness(methods, runs, trials, seed, cell_variation(cell, variation), grid=grid, vision=vision,
-                         config=cell_sim_config(cell), variation_name=variation, echo=echo)
+                         config=cell_sim_config(cell), variation_name=variation, echo=echo, cell=cell)
     res["cell"] = cell
     return res

@@ -152,6 +152,7 @@ def evaluate_part(root: str | Path, cfg, method: str, echo: Callable = print) ->
     if method not in LEARNED:
         # a constant baseline runs the episodes the teachers were trained on (their cell and env.episode)
         kw["config"] = sim_config_from_meta(meta) if meta is not None else cell_sim_config(cell)
+        kw["cell"] = cell  # with that cell's tuned gains (fitrl.transforms.cell_gains)
     traces = part["traces"]
     for c in calls:
         echo(f"evaluate {c.label} on {[t.name for t in c.tasks]}")

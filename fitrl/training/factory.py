@@ -40,7 +40,7 @@ from fitrl.losses import MTSACLoss
 from fitrl.models.networks import make_actor, make_qvalue, network_kwargs
 from fitrl.training.config import ADAM_KERNELS, LSTM_RECURRENCES, batch_per_task, episode_mm, sim_config, to_container, variation_config
 from fitrl.training.update import SACUpdater
-from fitrl.transforms.controller import DEFAULT_K_HAT, FVFCController
+from fitrl.transforms.controller import FVFCController
 from fitrl.transforms.methods import method_spec
 
 __all__ = [
@@ -104,10 +104,11 @@ def make_task_setup(cfg: DictConfig) -> TaskSetup:
 
 def controller_settings(cfg: DictConfig, setup: TaskSetup) -> dict:
     """Plain-python controller settings (also stored in ``actor_meta.json``)."""
-    k_hat = DEFAULT_K_HAT if cfg.controller.k_hat is None else torch.tensor(list(cfg.controller.k_hat))
+    k_hat = None if cfg.controller.k_hat is None else torch.tensor(list(cfg.controller.k_hat))  # None: the cell's
     mdrl = str(cfg.mdrl.controller) if cfg.algo == "mdrl" else None
     law = "fvfc" if mdrl else str(cfg.controller.law)
-    spec = method_spec(setup.method, k_hat=k_hat, law=law, **({"mdrl_controller": mdrl} if mdrl else {}))
+    spec = method_spec(setup.method, k_hat=k_hat, law=law, cell=str(cfg.env.cell),
+                       **({"mdrl_controller": mdrl} if mdrl else {}))
     out = {"mode": spec.controller_mode, "k_hat": [float(str(np.float32(x))) for x in spec.k_hat.tolist()],
            "action_map": str(cfg.controller.action_map),
            "residual_fraction": float(cfg.controller.residual_fraction)}
