@@ -93,6 +93,23 @@ def test_force_comparison_names_the_seeds_where_pd_is_lowest_and_pd_minus_dr():
     assert seeds.force_comparison({0: {"fvfc-mtrl-pd": f(0.2, 0.005)}})["pd_minus_dr"] is None
 
 
+def test_table_comparison_gives_each_column_over_seeds_and_where_pd_is_lowest():
+    def t(fx, fz, mx=0.01, steps=90.0):
+        return {"F_x": fx, "F_y": 0.2, "F_z": fz, "M_x": mx, "M_y": 0.01, "M_z": 0.001, "steps": steps}
+
+    tables = {0: {"fvfc-mtrl-pd": {"T2": t(0.8, 3.0), "T4": t(0.3, 0.4)},
+                  "fvfc-cp": {"T2": t(0.4, 3.5), "T4": t(0.4, 0.8)}},
+              1: {"fvfc-mtrl-pd": {"T2": t(0.3, 3.0, mx=None), "T4": t(0.5, 0.6)},
+                  "fvfc-cp": {"T2": t(0.4, 3.5), "T4": t(0.4, 0.6)}}}
+    c = seeds.table_comparison(tables)
+    assert c["mean"]["fvfc-mtrl-pd"]["T4"]["F_z"] == pytest.approx(0.5)
+    assert c["mean"]["fvfc-mtrl-pd"]["T2"]["M_x"] is None  # a seed without a value: no mean
+    assert c["pd_lowest"]["T4"] == {"F_x": [0], "F_y": [0, 1], "F_z": [0, 1]}  # ties count as lowest
+    assert c["pd_lowest"]["T2"]["F_x"] == [1] and c["pd_lowest"]["T2"]["M_x"] == [0]
+    assert set(c["pd_lowest"]) == {"T2", "T4"} and set(c["pd_lowest"]["T2"]) == set(seeds.COMPLIANCE_COLUMNS["T2"])
+    assert seeds.table_comparison({0: {"fvfc-cp": {"T4": t(0.4, 0.8)}}})["pd_lowest"] is None
+
+
 def test_dr_runs_get_exactly_the_training_fitrl_run_gives_dr():
     from fitrl.pipeline.config import load_run_config, training_runs
 

@@ -28,7 +28,10 @@ same cells). ``forces`` (always written) compares the methods' force maxima per 
 4–5): per method the mean over the T1–T4 cells of the per-episode maxima (successful episodes,
 the evaluation's filtered metric) of |F_x|, |F_y| (``lateral_n``), |F_z| (``axial_n``) and |M_x|,
 |M_y|, |M_z| (``moment_nm``); which seeds have the student (FVFC-MTRL-PD) lowest of all methods
-there; and PD − DR per seed with its spread.
+there; and PD − DR per seed with its spread. ``forces.tables_4_5`` has the paper's Tables 4–5 per cell (T2, T4):
+per method and seed each axis's maximum (F_x … M_z, the same metric) and the mean steps, their mean over seeds,
+and per cell the seeds on which the student is the lowest of all methods in each column the compliance targets
+name (:data:`COMPLIANCE_COLUMNS`: F_x, F_y, F_z on T4; F_x, F_y and the moments on T2).
 
 ``--which final`` evaluates (and, with ``--distill``, distils from) the last actor instead of the best
 training evaluation's, into files of its own (``eval-final-K.json``, ``seedK/student-buffer-final``), so
@@ -56,7 +59,7 @@ from fitrl.common.jobs import Job, run_jobs
 from fitrl.common.ray_jobs import check_backend, check_ray_address, import_ray, open_launcher
 from fitrl.common.provenance import write_and_print
 from fitrl.common.validate import check_int, check_number
-from fitrl.evaluation.force_metrics import FORCE_METRICS, force_means
+from fitrl.evaluation.force_metrics import FORCE_METRICS, TABLE_AXES, force_means, table_row
 from benchmarks import ROOT
 
 MODULE = "benchmarks.reproduce.seeds"  # this script; its eval jobs rerun it as python -m MODULE
@@ -164,6 +167,33 @@ def force_comparison(per_seed: dict[int, dict[str, dict[str, float | None]]], pd
             diff[name] = {"per_seed": d, "mean": sum(d.values()) / len(d), "min": min(d.values()),
                           "max": max(d.values())}
     return {"seeds_pd_lowest": lowest, "pd_minus_dr": diff or None}
+
+
+#: the issue's compliance targets (paper Tables 4–5): the student lowest of all methods on these columns per cell
+COMPLIANCE_COLUMNS = {"T4": ("F_x", "F_y", "F_z"), "T2": ("F_x", "F_y", "M_x", "M_y", "M_z")}
+
+
+def table_comparison(tables: dict[int, dict[str, dict[str, dict[str, float | None]]]], pd: str = "fvfc-mtrl-pd"
+                     ) -> dict:
+    """Tables 4–5 per cell over seeds: ``tables[seed][method][cell][column]`` → the mean over seeds per method,
+    cell and column (None where a seed has no value), and per cell and :data:`COMPLIANCE_COLUMNS` column the
+    seeds on which ``pd`` is the lowest of all methods (``pd_lowest``)."""
+    seeds = sorted(tables)
+    methods = sorted({m for t in tables.values() for m in t})
+    cells = sorted({c for t in tables.values() for m in t.values() for c in m})
+    mean: dict = {}
+    for m in methods:
+        mean[m] = {}
+        for c in cells:
+            cols = {}
+            for col in TABLE_AXES:
+                vals = [tables[k][m][c][col] for k in seeds if m in tables[k]]
+                cols[col] = None if not vals or any(v is None for v in vals) else sum(vals) / len(vals)
+            mean[m][c] = cols
+    lowest = {c: {col: sorted(k for k in seeds if pd in tables[k] and tables[k][pd][c][col] is not None and all(
+        v[c][col] is None or tables[k][pd][c][col] <= v[c][col] for m, v in tables[k].items() if m != pd))
+        for col in cols} for c, cols in COMPLIANCE_COLUMNS.items() if c in cells}
+    return {"mean": mean, "pd_lowest": lowest if any(pd in t for t in tables.values()) else None}
 
 
 def _py(*args: str) -> tuple[str, ...]:
@@ -447,6 +477,12 @@ def main(argv: list[str] | None = None) -> int:
                         "episodes, filtered F/T); lateral_n: |F_x|, |F_y|; axial_n: |F_z|; moment_nm: |M_x|, |M_y|, |M_z|",
                         "per_seed": {str(k): v for k, v in forces.items()},
                         **(force_comparison(forces) if args.distill else {})}
+    # the paper's Tables 4-5 per cell (T2, T4): each column per method and seed, its mean, where PD is lowest
+    table_cells = [c for c in ("T2", "T4") if c in cells]
+    tables = {k: {m: {c: table_row(e["rows"], c) for c in table_cells} for m, e in {**evals[k], **const}.items()}
+              for k in seeds}
+    result["forces"]["tables_4_5"] = {"cells": table_cells, "columns": list(TABLE_AXES),
+                                      "per_seed": {str(k): v for k, v in tables.items()}, **table_comparison(tables)}
     # the jobs this call ran (a job finished in an earlier call is not here): wall-clock, CPU seconds, peak RSS
     # and, with --backend ray, the id of the node it ran on
     result["backend"] = args.backend
