@@ -15,7 +15,7 @@ def _episode(depths, fz, success=True):
     w[:, 2] = fz
     w[:, 0] = 0.1
     return {"depth": np.array(depths, float), "wrench": w, "reward": np.ones(len(depths)),
-            "gains": np.tile([1e-5, 2e-5, 6e-6], (len(depths), 1)), "success": success}
+            "gains": np.tile([1e-5, 2e-5, 6e-6], (len(depths), 1)), "success": success, "start": np.zeros(6)}
 
 
 def test_the_maximum_is_placed_in_the_phase_of_its_step_and_failures_are_left_out():
@@ -33,6 +33,15 @@ def test_the_maximum_is_placed_in_the_phase_of_its_step_and_failures_are_left_ou
     assert sum(p["reward_mean"] for p in s["phases"].values()) == pytest.approx(5.0)
     assert s["phases"]["above"]["abs_mean"]["F_z"] == pytest.approx(1.0)  # (0 + 3 + 0) / 3 steps above the mouth
     assert s["phases"]["deep"]["gains_mean"]["k_Fz"] == pytest.approx(6e-6)
+
+
+def test_common_maxima_compare_the_episodes_every_method_passed_on_the_same_starts():
+    a = [_episode([-0.1, 0.5], [0.0, 1.0]), _episode([-0.1, 0.5], [0.0, 3.0])]
+    b = [_episode([-0.1, 0.5], [0.0, 2.0]), _episode([-0.1, 0.5], [0.0, 9.0], success=False)]
+    c = fp.common_maxima({"pd": a, "cp": b})
+    assert c["episodes"] == 1 and c["mean_max"]["pd"]["F_z"] == 1.0 and c["mean_max"]["cp"]["F_z"] == 2.0
+    b[0]["start"] = np.ones(6)  # other starts: not comparable
+    assert fp.common_maxima({"pd": a, "cp": b}) is None
 
 
 def test_the_study_runs_fvfc_cp_in_the_cell_and_refuses_a_bad_run(tmp_path, capsys, monkeypatch):

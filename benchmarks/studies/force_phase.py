@@ -57,8 +57,11 @@ def trace(env, policy, ctrl: FVFCController, n: int) -> list[dict]:
     """Each episode's per-step true depth (mm), wrench at O_P, reward and k_F gains, and whether it succeeded."""
     steps: list[list[tuple]] = [[] for _ in range(n)]
     success = [False] * n
+    start = None
     for s in rollout_steps(env, policy, max_steps=10_000):
         td, nxt = s.td, s.td["next"]
+        if start is None:
+            start = td["privileged", "peg_pose"].numpy().astype(float)
         depth = nxt["privileged", "depth"].reshape(-1).numpy() * 1e3
         wrench = nxt["force", "wrench_p"].numpy()
         reward = nxt["reward"].reshape(-1).numpy()
@@ -68,8 +71,25 @@ def trace(env, policy, ctrl: FVFCController, n: int) -> list[dict]:
         for i in np.flatnonzero(s.ended):
             success[i] = bool(nxt["info", "success"].reshape(-1)[i])
     return [{"depth": np.array([x[0] for x in st]), "wrench": np.stack([x[1] for x in st]),
-             "reward": np.array([x[2] for x in st]), "gains": np.stack([x[3] for x in st]), "success": ok}
-            for st, ok in zip(steps, success)]
+             "reward": np.array([x[2] for x in st]), "gains": np.stack([x[3] for x in st]), "success": ok,
+             "start": start[i]} for i, (st, ok) in enumerate(zip(steps, success))]
+
+
+def common_maxima(per_method: dict[str, list[dict]]) -> dict | None:
+    """Each axis's mean maximum per method over the episodes that every method passed, where the methods ran
+    the same starts (the same peg pose at step 0 in every slot); None where they did not. The per-method means
+    above average each method's own successes, so a method that also passes the hard starts carries their
+    larger maxima; these compare like with like."""
+    runs = list(per_method.values())
+    if not runs or any(len(r) != len(runs[0]) for r in runs) or not all(
+            np.allclose(a["start"], b["start"], atol=1e-9) for r in runs[1:] for a, b in zip(runs[0], r)):
+        return None
+    both = [i for i in range(len(runs[0])) if all(r[i]["success"] for r in runs)]
+    if not both:
+        return {"episodes": 0, "mean_max": {}}
+    return {"episodes": len(both), "mean_max": {
+        m: {name: float(np.mean([np.abs(r[i]["wrench"][:, a]).max() for i in both])) for a, name in enumerate(AXES)}
+        for m, r in per_method.items()}}
 
 
 def summarise(episodes: list[dict]) -> dict:
@@ -142,15 +162,16 @@ def main(argv: list[str] | None = None) -> None:
     torch.set_num_threads(1)
     out: dict = {"task": a.task, "episodes": a.episodes, "seed": a.seed, "which": a.which,
                  "phases_mm": {ph: [lo, hi] for ph, lo, hi in PHASES}, "runs": runs, "methods": {}}
-    cells = set()
+    cells, traces = set(), {}
     for method, path in runs.items():
-        eps, cell = run_actor(path, a.which, a.task, a.episodes, a.seed)
+        traces[method], cell = run_actor(path, a.which, a.task, a.episodes, a.seed)
         cells.add(cell)
-        out["methods"][method] = summarise(eps)
     if len(cells) > 1:
         raise SystemExit(f"--run folders were trained in different cells {sorted(cells)}")
     out["cell"] = cells.pop() if cells else "realistic"
-    out["methods"]["fvfc-cp"] = summarise(run_constant(a.task, a.episodes, a.seed, out["cell"]))
+    traces["fvfc-cp"] = run_constant(a.task, a.episodes, a.seed, out["cell"])
+    out["methods"] = {m: summarise(t) for m, t in traces.items()}
+    out["common"] = common_maxima(traces)
     write_and_print("-" if a.result == "-" else (a.result or RESULTS / f"force_phase_{a.task}.json"), out, indent=1)
 
 
