@@ -77,3 +77,22 @@ def test_table3_over_seeds_checks_the_papers_order(tmp_path: Path) -> None:
     (tmp_path / results_doc.TABLE3_SEEDS).write_text(json.dumps(d))
     page = results_doc.render(tmp_path).split("## Table 3 over seeds", 1)[1].split("\n## ", 1)[0]
     assert "**holds**" in page and "| MDRL | 30 % | 30 % | 30 % | 30 % | 30 % |" in page
+
+
+def test_tables_4_5_over_seeds_follow_the_json_beside_the_papers_rows(tmp_path: Path) -> None:
+    cols = {"F_x": 0.4, "F_y": 0.3, "F_z": 0.9, "M_x": 0.003, "M_y": 0.002, "M_z": 0.002, "steps": 84.5}
+    mean = {m: {"T2": dict(cols), "T4": dict(cols, F_z=0.5 if m == "fvfc-mtrl-pd" else 0.9)}
+            for m in ("fvfc-cp", "fvfc-mtrl", "fvfc-mtrl-pd")}
+    d = {"trials_per_task": 100, "eval_seed": 777,
+         "provenance": {"command": "python -m benchmarks.reproduce.seeds", "commit": "abcdef0", "date": "2026-12-24"},
+         "forces": {"tables_4_5": {"cells": ["T2", "T4"], "per_seed": {"0": {}, "1": {}}, "mean": mean,
+                                   "pd_lowest": {"T4": {"F_x": [0], "F_y": [], "F_z": [0, 1]}}}}}
+    name = results_doc.TABLES45_FILES[0][0]
+    (tmp_path / name).write_text(json.dumps(d))
+    page = "\n".join(results_doc.tables_4_5(tmp_path))
+    assert "T4 (paper Table 5):" in page and "T2 (paper Table 4):" in page and "2 seeds" in page
+    pd_t4 = [line for line in page.splitlines() if line.startswith("| FVFC-MTRL-PD |")][1]
+    assert pd_t4 == "| FVFC-MTRL-PD | 0.400 | 0.300 | 0.500 | 0.0030 | 0.0020 | 0.0020 | 84.5 |"
+    assert "| FVFC-MTRL-PD (paper) | 0.182 | 0.201 | 0.202 | 0.012 | 0.01 | 0.002 | 80.1 |" in page
+    assert "lowest of these methods: F_x 0; F_y none; F_z 0, 1." in page
+    assert results_doc.tables_4_5(tmp_path / "nothing") == []

@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import RESULTS, ROOT, cell_suffix
-from fitrl.report.paper_numbers import TABLE3
+from fitrl.report.paper_numbers import TABLE3, TABLE4_T2, TABLE5_T4
 
 __all__ = ["DOC", "main", "render"]
 
@@ -558,6 +558,48 @@ def _table3_seeds(results: Path, name: str, where: str) -> list[str]:
     return out
 
 
+#: seed tables with the paper's Tables 4–5 per cell (``forces.tables_4_5``): result file, what it measured
+TABLES45_FILES = (("seeds_impratio_fig7.json", "the default recipe (three MTSAC seeds of the Fig. 7 comparison)"),
+                  ("seeds_impratio_residual1.json", "the residual range widened to 1.0 (`controller.residual_fraction=1.0`)"))
+TABLES45_PAPER = {"T2": ("Table 4", TABLE4_T2), "T4": ("Table 5", TABLE5_T4)}
+TABLES45_COLUMNS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z", "steps")
+
+
+def tables_4_5(results: Path) -> list[str]:
+    """The paper's Tables 4–5 over seeds in the calibrated cell (:data:`TABLES45_FILES`): per cell (T2, T4) each
+    method's maxima and steps (the mean over seeds; the constant gains are one evaluation) beside the paper's
+    rows, and the seeds on which the student is lowest in each column the compliance targets name. Nothing for
+    a file that is absent."""
+    out: list[str] = []
+    for name, what in TABLES45_FILES:
+        if not (results / name).is_file():
+            continue
+        d = _load(results, name)
+        t = d["forces"]["tables_4_5"]
+        out += [f"## Tables 4–5 over seeds in the calibrated cell: {what}", "",
+                f"{source(name, d)}: `{d['provenance']['command']}`. {d['trials_per_task']} episodes per cell, "
+                f"evaluation seed {d['eval_seed']}, {len(t['per_seed'])} seeds. Per method the mean over its "
+                "successful episodes of each axis's per-episode maximum (N, N·m) and the mean steps, then the mean "
+                "over seeds; the paper's row below each.", ""]
+        for cell in t["cells"]:
+            label, paper = TABLES45_PAPER[cell]
+            rows = []
+            for key, mlabel in TABLE3_ORDER:
+                if key in t["mean"]:
+                    v = t["mean"][key][cell]
+                    rows.append([mlabel, *("–" if v[c] is None else f"{v[c]:.1f}" if c == "steps" else
+                                           f"{v[c]:.4f}" if c.startswith("M") else f"{v[c]:.3f}"
+                                           for c in TABLES45_COLUMNS)])
+                if key in paper:
+                    rows.append([f"{mlabel} (paper)", *(f"{x:g}" for x in paper[key])])
+            out += [f"{cell} (paper {label}):", ""] + table(["method", *TABLES45_COLUMNS], rows)
+            low = (t.get("pd_lowest") or {}).get(cell)
+            if low:
+                out += ["Seeds on which FVFC-MTRL-PD is the lowest of these methods: " + "; ".join(
+                    f"{c} {', '.join(map(str, ks)) or 'none'}" for c, ks in low.items()) + ".", ""]
+    return out
+
+
 def render(results: Path = RESULTS) -> str:
     """The whole page, from the JSONs in ``results``."""
     lines = ["# Results", "",
@@ -568,7 +610,7 @@ def render(results: Path = RESULTS) -> str:
              "episodes that reach the success depth; the groups G1–G8 are the paper's Table 6 batches; the fit "
              "sweep plays fits over [−0.04, +0.04] mm. Commands are quoted as each file recorded them (the scripts now run "
              "as `python -m benchmarks.<kind>.<name>`). What was tried and why: `docs/learning.md`.", ""]
-    for part in (default_run, calibration, friction_hardness, hard_friction_training, default_runs, table3_seeds, seed_table, seed_tables, recipes, robust_run,
+    for part in (default_run, calibration, friction_hardness, hard_friction_training, default_runs, table3_seeds, tables_4_5, seed_table, seed_tables, recipes, robust_run,
                  robustness_grid, oracle):
         lines += part(results)
     return "\n".join(lines).rstrip("\n") + "\n"
