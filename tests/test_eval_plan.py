@@ -45,7 +45,8 @@ def fake_root(tmp_path, monkeypatch):
     calls: list[tuple] = []
 
     def fake(method, tasks, trials, *, seed, variation, vision, run_dir=None, keep_traces=False, groups=None,
-             config=None):
+             config=None, cell=None):
+        assert (cell is None) == (run_dir is not None), (method, cell)  # a constant method is given its cell
         calls.append((method, run_dir, tuple(t.name for t in tasks), trials, keep_traces))
         recs = [SimpleNamespace(task=t.name, trial=k, trace={"force": np.zeros((3, 6)), "depth": np.zeros(3)}
                                 if keep_traces else None) for t in tasks for k in range(trials)]
