@@ -32,6 +32,21 @@ def test_budgets_come_from_the_run_folders(tmp_path):
         budgets(tmp_path)  # a damaged summary is refused by name, not guessed
 
 
+def test_fbccs_budget_is_that_of_the_gains_of_the_teachers_cell(tmp_path, monkeypatch):
+    import fitrl.transforms.methods as methods
+    from fitrl.envs.cells import cell_values
+
+    asked = []
+    real = methods.load_gains_file
+    monkeypatch.setattr(methods, "load_gains_file", lambda b, cell="realistic": asked.append(cell) or real(b, cell))
+    assert budgets(tmp_path)["fbcc"].startswith("gain search, ")  # no teachers: the default cell's
+    (tmp_path / "mtrl").mkdir()
+    (tmp_path / "mtrl" / "actor_meta.json").write_text(json.dumps(
+        {"env": {"cell": "realistic-v1", "cell_values": cell_values("realistic-v1")}}))
+    assert budgets(tmp_path)["fbcc"].startswith("gain search, ")
+    assert asked == ["realistic", "realistic-v1"]
+
+
 def test_table3_gets_the_column_only_when_asked():
     row = {"method": "fbcc", "task": "T1", "mean_reward": 1.0, "success_rate": 0.5}
     res = {"subtasks": [row]}

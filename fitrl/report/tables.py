@@ -67,7 +67,8 @@ def budgets(root: Path) -> dict[str, str]:
     """What each method of a ``fitrl run`` folder cost to make (issue: every baseline's budget in the table).
 
     Learned methods: env steps per training run (``summary.json``); the student: the transitions it is
-    distilled from and the DAgger episodes; FBCC: its gain search's episodes (``configs/gains/fbcc.yaml``);
+    distilled from and the DAgger episodes; FBCC: its gain search's episodes (the gains file of the teachers' cell,
+    ``configs/gains/fbcc.yaml`` in the default one);
     FVFC-CP: k̂, a constant of the method. A damaged ``summary.json`` / ``distill.json`` is a ValueError
     naming it (JSON only: nothing is unpickled).
     """
@@ -84,9 +85,13 @@ def budgets(root: Path) -> dict[str, str]:
         out["fvfc-mtrl-pd"] = (f"{int(dist.get('samples', 0)) // 1000}k buffer transitions"
                                + (f", {rounds} DAgger round(s)" if rounds else ", no new env steps"))
     try:
-        from fitrl.transforms.methods import load_gains_file
+        from fitrl.episodes.policy_env import meta_cell
+        from fitrl.transforms.methods import gains_cell, load_gains_file
 
-        search = load_gains_file("fbcc").get("search") or {}
+        # the gains FBCC ran with: those of the teachers' cell (the evaluation suite's), else the default cell's
+        meta = _read_json(root / "mtrl" / "actor_meta.json")
+        cell = meta_cell(meta) if meta else "realistic"
+        search = load_gains_file("fbcc", gains_cell("fbcc", cell)).get("search") or {}
         if "episodes" in search:
             out["fbcc"] = f"gain search, {int(search['episodes'])} episodes"
     except (OSError, ValueError):
