@@ -84,13 +84,14 @@ def budgets(root: Path) -> dict[str, str]:
         rounds = int(dist.get("dagger_rounds") or 0)
         out["fvfc-mtrl-pd"] = (f"{int(dist.get('samples', 0)) // 1000}k buffer transitions"
                                + (f", {rounds} DAgger round(s)" if rounds else ", no new env steps"))
-    try:
-        from fitrl.episodes.policy_env import meta_cell
-        from fitrl.transforms.methods import gains_cell, load_gains_file
+    from fitrl.episodes.policy_env import meta_cell
+    from fitrl.transforms.methods import gains_cell, load_gains_file
 
-        # the gains FBCC ran with: those of the teachers' cell (the evaluation suite's), else the default cell's
-        meta = _read_json(root / "mtrl" / "actor_meta.json")
-        cell = meta_cell(meta) if meta else "realistic"
+    # the gains FBCC ran with: those of the teachers' cell (the evaluation suite's), else the default cell's; a
+    # damaged actor_meta.json is refused by name (_read_json), not skipped
+    meta = _read_json(root / "mtrl" / "actor_meta.json")
+    cell = meta_cell(meta) if meta else "realistic"
+    try:
         search = load_gains_file("fbcc", gains_cell("fbcc", cell)).get("search") or {}
         if "episodes" in search:
             out["fbcc"] = f"gain search, {int(search['episodes'])} episodes"
