@@ -181,19 +181,21 @@ def table_comparison(tables: dict[int, dict[str, dict[str, dict[str, float | Non
     seeds = sorted(tables)
     methods = sorted({m for t in tables.values() for m in t})
     cells = sorted({c for t in tables.values() for m in t.values() for c in m})
-    mean: dict = {}
-    for m in methods:
-        mean[m] = {}
-        for c in cells:
-            cols = {}
-            for col in TABLE_AXES:
-                vals = [tables[k][m][c][col] for k in seeds if m in tables[k]]
-                cols[col] = None if not vals or any(v is None for v in vals) else sum(vals) / len(vals)
-            mean[m][c] = cols
-    lowest = {c: {col: sorted(k for k in seeds if pd in tables[k] and tables[k][pd][c][col] is not None and all(
-        v[c][col] is None or tables[k][pd][c][col] <= v[c][col] for m, v in tables[k].items() if m != pd))
-        for col in cols} for c, cols in COMPLIANCE_COLUMNS.items() if c in cells}
-    return {"mean": mean, "pd_lowest": lowest if any(pd in t for t in tables.values()) else None}
+
+    def mean_of(m: str, c: str, col: str) -> float | None:
+        vals = [tables[k][m][c][col] for k in seeds if m in tables[k]]
+        return None if not vals or None in vals else sum(vals) / len(vals)
+
+    def pd_lowest_on(k: int, c: str, col: str) -> bool:
+        own = tables[k][pd][c][col] if pd in tables[k] else None
+        return own is not None and all(v[c][col] is None or own <= v[c][col] for m, v in tables[k].items() if m != pd)
+
+    mean = {m: {c: {col: mean_of(m, c, col) for col in TABLE_AXES} for c in cells} for m in methods}
+    if not any(pd in t for t in tables.values()):
+        return {"mean": mean, "pd_lowest": None}
+    lowest = {c: {col: [k for k in seeds if pd_lowest_on(k, c, col)] for col in columns}
+              for c, columns in COMPLIANCE_COLUMNS.items() if c in cells}
+    return {"mean": mean, "pd_lowest": lowest}
 
 
 def _py(*args: str) -> tuple[str, ...]:

@@ -31,13 +31,14 @@ from fitrl.envs.cells import cell_sim_config, cell_variation
 from fitrl.episodes import actor_policy, controller_from_meta, make_policy_env, policy_tasks, zero_policy
 from fitrl.episodes.policy_env import meta_cell
 from fitrl.episodes.rollout import rollout_steps
+from fitrl.evaluation.force_metrics import TABLE_AXES
 from fitrl.models.saved_actor import load_actor
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.cell_gains import tuned_gains
 from fitrl.transforms.controller import GAIN_NAMES, FVFCController
 from benchmarks import RESULTS
 
-AXES = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z")
+AXES = tuple(c for c in TABLE_AXES if c != "steps")  # the wrench columns of Tables 4–5, in wrench order
 #: (name, lower, upper) of the true depth below the mouth in mm
 PHASES = (("above", -np.inf, 0.0), ("chamfer", 0.0, 0.1), ("entry", 0.1, 0.5), ("middle", 0.5, 1.5),
           ("deep", 1.5, np.inf))
@@ -99,9 +100,9 @@ def summarise(episodes: list[dict]) -> dict:
     if not ok:
         return out
     for a, name in enumerate(AXES):
-        peak = [(float(np.abs(e["wrench"][:, a]).max()), int(phase_of(e["depth"][[np.abs(e["wrench"][:, a]).argmax()]])[0]))
-                for e in ok]
-        vals, where = np.array([p[0] for p in peak]), np.array([p[1] for p in peak])
+        at = [int(np.abs(e["wrench"][:, a]).argmax()) for e in ok]  # each episode's step of its maximum
+        vals = np.array([abs(e["wrench"][t, a]) for e, t in zip(ok, at)])
+        where = np.array([phase_of(e["depth"][t]) for e, t in zip(ok, at)])
         out["axes"][name] = {
             "mean_max": float(vals.mean()),
             "phase_share": {ph: float((where == j).mean()) for j, (ph, _, _) in enumerate(PHASES)},
