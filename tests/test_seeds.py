@@ -49,6 +49,9 @@ def test_bad_input_is_refused_before_any_run_folder_is_made(tmp_path, capsys, ar
     (["--mdrl"], "--mdrl compares MDRL with the student: give --distill too"),
     (["--distill", "--mdrl", "--which", "final"], "--mdrl with --which='final'"),
     (["--baselines"], "--baselines compares the constant baselines with the student: give --distill too"),
+    (["--dagger-rounds", "2"], "--dagger-rounds 2 refines the distilled student: give --distill too"),
+    (["--distill", "--dagger-rounds", "-1"], "--dagger-rounds -1 / --dagger-episodes 25: give rounds >= 0"),
+    (["--distill", "--dagger-rounds", "1", "--dagger-episodes", "0"], "--dagger-episodes 0: give rounds >= 0"),
 ])
 def test_sweep_and_dr_options_are_checked_before_any_work(tmp_path, capsys, argv, message):
     assert seeds.main([*argv, "--runs-dir", str(tmp_path / "runs"), "--result", str(tmp_path / "r.json")]) == 2
@@ -171,6 +174,21 @@ def test_the_final_actor_gets_files_of_its_own(tmp_path, monkeypatch, which, tag
     assert distill[distill.index("--out") + 1].endswith(f"seed3/student-buffer{tag}")
     assert str(by_name[f"eval{tag}-3"].argv[-1]).endswith(f"eval{tag}-3.json")
     assert by_name[f"eval-student{tag}-3"].deps == (f"distill{tag}-3",)
+
+
+def test_a_dagger_student_gets_a_folder_and_files_of_its_own(tmp_path, monkeypatch):
+    """--dagger-rounds N distils into seedK/student-daggerN with N rounds, so it sits beside the buffer-only one."""
+    planned = planned_jobs(monkeypatch, ["--config", "tiny", "--seed-list", "3", "--distill", "--dagger-rounds", "2",
+                                         "--dagger-episodes", "5", "--runs-dir", str(tmp_path / "runs"),
+                                         "--result", "-"])
+    by_name = {j.name: j for j in planned}
+    assert sorted(by_name) == sorted(["train-3", "eval-3", "distill-dagger2-3", "eval-student-dagger2-3"])
+    distill = [str(c) for c in by_name["distill-dagger2-3"].argv]
+    assert distill[distill.index("--out") + 1].endswith("seed3/student-dagger2")
+    assert distill[distill.index("--dagger-rounds") + 1] == "2"
+    assert distill[distill.index("--dagger-episodes") + 1] == "5"
+    assert str(by_name["eval-student-dagger2-3"].argv[-1]).endswith("eval-student-dagger2-3.json")
+    assert by_name["eval-student-dagger2-3"].deps == ("distill-dagger2-3",)
 
 
 def test_every_training_is_planned_before_any_evaluation(tmp_path, monkeypatch):

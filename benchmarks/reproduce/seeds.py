@@ -33,6 +33,11 @@ per method and seed each axis's maximum (F_x … M_z, the same metric) and the m
 and per cell the seeds on which the student is the lowest of all methods in each column the compliance targets
 name (:data:`COMPLIANCE_COLUMNS`: F_x, F_y, F_z on T4; F_x, F_y and the moments on T2).
 
+``--dagger-rounds N`` distils with N DAgger rounds after the buffer-only fit (the student acts on every subtask,
+``--dagger-episodes`` episodes each, its teacher labels the states it visits: the paper's "additional data collection
+using the distillation policy", §3.4) into ``seedK/student-daggerN`` and its own evaluation files
+(``eval-student-daggerN-K.json``), so it sits beside the buffer-only student of an earlier call on the same trainings.
+
 ``--which final`` evaluates (and, with ``--distill``, distils from) the last actor instead of the best
 training evaluation's, into files of its own (``eval-final-K.json``, ``seedK/student-buffer-final``), so
 both choices sit side by side in one runs folder.
@@ -278,6 +283,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--eval-seed", type=int, default=EVAL_SEED)
     p.add_argument("--which", default="best", choices=["best", "final"])
     p.add_argument("--distill", action="store_true", help="also distil a buffer-only student and evaluate it")
+    p.add_argument("--dagger-rounds", type=int, default=0,
+                   help="with --distill: DAgger rounds after the buffer-only fit (0: the paper's buffer-only student)")
+    p.add_argument("--dagger-episodes", type=int, default=25, help="student episodes per subtask per DAgger round")
     p.add_argument("--groups", action="store_true", help="with --distill: evaluate the student on G1-G8 too")
     p.add_argument("--sweep-points", type=int, default=0,
                    help="with --distill: evaluate the student on this many fits over [-0.04, +0.04] mm (0: none)")
@@ -339,6 +347,11 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--baselines compares the constant baselines with the student: give --distill too")
         if args.dr and not args.distill:
             raise ValueError("--dr compares domain randomisation with the student: give --distill too")
+        if args.dagger_rounds < 0 or args.dagger_episodes < 1:
+            raise ValueError(f"--dagger-rounds {args.dagger_rounds} / --dagger-episodes {args.dagger_episodes}: "
+                             "give rounds >= 0 and episodes >= 1")
+        if args.dagger_rounds and not args.distill:
+            raise ValueError(f"--dagger-rounds {args.dagger_rounds} refines the distilled student: give --distill too")
         if args.mdrl and not args.distill:
             raise ValueError("--mdrl compares MDRL with the student: give --distill too")
         if args.mdrl and args.which != "best":
@@ -355,7 +368,8 @@ def main(argv: list[str] | None = None) -> int:
     name = Path(args.config).stem
     root = Path(args.runs_dir) / name
     tag = "" if args.which == "best" else f"-{args.which}"  # final: its own files beside best's
-    student_dir = f"student-buffer{tag}"
+    stag = f"-dagger{args.dagger_rounds}" if args.dagger_rounds else ""  # a DAgger student: its own folder and files
+    student_dir = f"student-{'buffer' if not stag else stag[1:]}{tag}"
     jobs: list[Job] = []
 
     def add_eval(name: str, run: Path, method: str, which: str, out: Path, deps: tuple[str, ...],
@@ -376,14 +390,16 @@ def main(argv: list[str] | None = None) -> int:
         if args.distill and (run / student_dir / "actor_meta.json").exists() and not deps:
             deps_student: tuple[str, ...] = ()  # distilled in an earlier call
         elif args.distill:
-            deps_student = (f"distill{tag}-{k}",)
-            jobs.append(Job(f"distill{tag}-{k}", _py("-m", "fitrl", "distill", str(run), "--out",
-                                                     str((run / student_dir).resolve()), "--teacher", args.which,
-                                                     "--dagger-rounds", "0", "--seed", str(k), "--json"),
-                            deps=deps, log=root / f"distill{tag}-{k}.log"))
+            deps_student = (f"distill{stag}{tag}-{k}",)
+            jobs.append(Job(f"distill{stag}{tag}-{k}", _py("-m", "fitrl", "distill", str(run), "--out",
+                                                           str((run / student_dir).resolve()), "--teacher", args.which,
+                                                           "--dagger-rounds", str(args.dagger_rounds),
+                                                           "--dagger-episodes", str(args.dagger_episodes),
+                                                           "--seed", str(k), "--json"),
+                            deps=deps, log=root / f"distill{stag}{tag}-{k}.log"))
         if args.distill:
-            add_eval(f"eval-student{tag}-{k}", run / student_dir, "fvfc-mtrl-pd", "best",
-                     root / f"eval-student{tag}-{k}.json", deps_student, args.groups, args.sweep_points)
+            add_eval(f"eval-student{stag}{tag}-{k}", run / student_dir, "fvfc-mtrl-pd", "best",
+                     root / f"eval-student{stag}{tag}-{k}.json", deps_student, args.groups, args.sweep_points)
         if args.dr:
             dr_run = root / f"dr-seed{k}"
             dr = _train_job(f"train-dr-{k}", dr_run, args.config, dr_overrides[k], root / f"train-dr-{k}.log")
@@ -404,7 +420,7 @@ def main(argv: list[str] | None = None) -> int:
                                 deps=mdrl_deps, log=root / f"eval-mdrl-{k}.log"))
     if args.baselines:  # constant gains: one evaluation each, on the first seed's student cells
         first = root / f"seed{seeds[0]}" / student_dir
-        distill_first = f"distill{tag}-{seeds[0]}"
+        distill_first = f"distill{stag}{tag}-{seeds[0]}"
         dep = (distill_first,) if any(j.name == distill_first for j in jobs) else ()
         for m in CONSTANT_BASELINES:
             add_eval(f"eval-{m}", first, m, "best", root / f"eval-{m}.json", dep, args.groups)
@@ -419,7 +435,8 @@ def main(argv: list[str] | None = None) -> int:
     read = lambda f: json.loads((root / f).read_text())  # noqa: E731
     teacher = {k: read(f"eval{tag}-{k}.json")["success"] for k in seeds}
     result = {"config": args.config, "overrides": list(args.overrides), "trials_per_task": args.trials,
-              "eval_seed": args.eval_seed, "which": args.which, "target": args.target,
+              "eval_seed": args.eval_seed, "which": args.which, "dagger_rounds": args.dagger_rounds,
+              "target": args.target,
               "seeds": {str(k): {"teacher": teacher[k]} for k in seeds}, "teacher": summarise(teacher, args.target)}
     for k in seeds:
         result["seeds"][str(k)].update(training_record(root / f"seed{k}"))
@@ -431,7 +448,7 @@ def main(argv: list[str] | None = None) -> int:
         result[part] = summarise(per_seed, args.target)
 
     if args.distill:
-        st = {k: read(f"eval-student{tag}-{k}.json") for k in seeds}
+        st = {k: read(f"eval-student{stag}{tag}-{k}.json") for k in seeds}
         for k in seeds:  # why the student's episodes failed, per cell (force_limit, timeout, ...)
             result["seeds"][str(k)]["student_failures"] = {r["task"]: r["failures"] for r in st[k]["rows"]
                                                            if "failures" in r}
