@@ -96,3 +96,19 @@ def test_tables_4_5_over_seeds_follow_the_json_beside_the_papers_rows(tmp_path: 
     assert "| FVFC-MTRL-PD (paper) | 0.182 | 0.201 | 0.202 | 0.012 | 0.01 | 0.002 | 80.1 |" in page
     assert "lowest of these methods: F_x 0; F_y none; F_z 0, 1." in page
     assert results_doc.tables_4_5(tmp_path / "nothing") == []
+
+
+def test_each_cell_gets_its_own_recipe_comparison(tmp_path: Path) -> None:
+    """The calibrated cell's default and robust seed tables render under their own heading, before the refit
+    cell's; a cell whose robust file is absent gives nothing."""
+    for _, name in results_doc.RECIPES_IMPRATIO:
+        shutil.copy(RESULTS / name, tmp_path / name)
+    page = results_doc.recipes(tmp_path)
+    assert "## The calibrated cell: the default recipe beside the robust ones" in page
+    assert not any(line.startswith("## The refit cell") for line in page)  # its files are not in tmp_path
+    robust = json.loads((tmp_path / results_doc.RECIPES_IMPRATIO[1][1]).read_text())
+    s0 = robust["seeds"]["0"]["student"]
+    row = next(line for line in page if line.startswith("| robust | 0 |"))
+    assert row.split(" | ")[2] == " / ".join(f"{round(100 * s0[t])}" for t in results_doc.SUBTASKS)
+    (tmp_path / results_doc.RECIPES_IMPRATIO[1][1]).unlink()
+    assert results_doc.recipes(tmp_path) == []

@@ -203,19 +203,27 @@ def seed_tables(results: Path) -> list[str]:
 #: a later one is shown when its file exists
 RECIPES = (("default", "seeds_calibrated_5.json"), ("robust", "seeds_robust.json"),
            ("robust, FBCC law", "seeds_robust_fbcc.json"))
+#: the same in the calibrated cell (``impratio`` fitted): the default recipe's seed table and the robust one's
+RECIPES_IMPRATIO = (("default", "seeds_impratio_fig7.json"), ("robust", "seeds_robust_impratio.json"))
+#: every recipe comparison: (heading's cell, its files)
+RECIPE_SETS = (("the calibrated cell", RECIPES_IMPRATIO), ("the refit cell", RECIPES))
 FORCE_KEYS = (("axial_n", "axial N"), ("lateral_n", "lateral N"), ("moment_nm", "moment N·m"))
 
 
 def recipes(results: Path) -> list[str]:
-    """The paper-faithful default recipe beside the robust ones (``RECIPES``), per seed: the student on
-    T1–T4, G1–G8 and the fit sweep, DR where it was trained, PD − DR, the constant baselines where the file
-    has them, and the student's force maxima with each recipe's ratio to the default's per seed. Nothing
-    unless the first two files exist."""
-    if not all((results / f).is_file() for _, f in RECIPES[:2]):
+    """The paper-faithful default recipe beside the robust ones in each cell (:data:`RECIPE_SETS`)."""
+    return [line for cell, files in RECIPE_SETS for line in _recipes(results, cell, files)]
+
+
+def _recipes(results: Path, cell: str, files: Sequence[tuple[str, str]]) -> list[str]:
+    """The default recipe beside the robust ones (``files``), per seed: the student on T1–T4, G1–G8 and the fit
+    sweep, DR where it was trained, PD − DR, and the student's force maxima with each recipe's ratio to the
+    default's per seed (the seeds both files hold). Nothing unless the first two files exist."""
+    if not all((results / f).is_file() for _, f in files[:2]):
         return []
-    present = [(label, f) for label, f in RECIPES if (results / f).is_file()]
+    present = [(label, f) for label, f in files if (results / f).is_file()]
     ds = {label: _load(results, f) for label, f in present}
-    out = ["## The refit cell: the default recipe beside the robust ones", ""]
+    out = [f"## {cell[0].upper()}{cell[1:]}: the default recipe beside the robust ones", ""]
     for label, f in present:
         d = ds[label]
         out += [f"- {label}: {source(f, d)}: `{d['provenance']['command']}`; {d['trials_per_task']} episodes per "
@@ -560,7 +568,8 @@ def _table3_seeds(results: Path, name: str, where: str) -> list[str]:
 
 #: seed tables with the paper's Tables 4–5 per cell (``forces.tables_4_5``): result file, what it measured
 TABLES45_FILES = (("seeds_impratio_fig7.json", "the default recipe (three MTSAC seeds of the Fig. 7 comparison)"),
-                  ("seeds_impratio_residual1.json", "the residual range widened to 1.0 (`controller.residual_fraction=1.0`)"))
+                  ("seeds_impratio_residual1.json", "the residual range widened to 1.0 (`controller.residual_fraction=1.0`)"),
+                  ("seeds_impratio_dagger2.json", "the student distilled with two DAgger rounds (`seeds.py --dagger-rounds 2`)"))
 TABLES45_PAPER = {"T2": ("Table 4", TABLE4_T2), "T4": ("Table 5", TABLE5_T4)}
 TABLES45_COLUMNS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z", "steps")
 
