@@ -388,3 +388,28 @@ def test_a_worker_running_other_code_is_refused_by_name():
         RayBatches._check_versions(SimpleNamespace(info=[same, {**same, "code": "0" * 24}]))
     with pytest.raises(ValueError, match=r"Ray worker 0 on node 10.0.0.7 runs fitrl 0.1.0 / torchrl"):
         RayBatches._check_versions(SimpleNamespace(info=[{**same, "fitrl": "0.1.0"}]))
+
+
+def test_a_worker_whose_process_is_gone_on_this_node_is_dead_without_asking_ray():
+    """_dead_workers names a worker of this node whose pid no longer runs at once (a reaped child here), and asks
+    Ray (the ready ping) only when no local process is known gone; another node's pid is never looked up."""
+    import subprocess
+    import sys
+    from types import SimpleNamespace
+
+    from fitrl.collectors.ray_collection import RayBatches, process_gone
+
+    child = subprocess.Popen([sys.executable, "-c", "pass"])
+    child.wait()  # reaped: its pid runs nothing now
+    assert process_gone(child.pid) and not process_gone(os.getpid())
+    pinged = []
+    fake_ray = SimpleNamespace(get_runtime_context=lambda: SimpleNamespace(get_node_id=lambda: "node-a"))
+    inner = SimpleNamespace(remote_collectors=[])
+    me = SimpleNamespace(ray=fake_ray, inner=inner, info=[{"node_id": "node-a", "pid": os.getpid()},
+                                                          {"node_id": "node-a", "pid": child.pid},
+                                                          {"node_id": "node-b", "pid": child.pid}])
+    assert RayBatches._dead_workers(me) == [1]
+    me.info = [{"node_id": "node-a", "pid": os.getpid()}, {"node_id": "node-b", "pid": child.pid}]
+    inner.remote_collectors = [SimpleNamespace(__ray_ready__=SimpleNamespace(remote=lambda: pinged.append(1)))]
+    fake_ray.get = lambda ref, timeout: None  # both alive as far as Ray knows
+    assert RayBatches._dead_workers(me) == [] and pinged == [1]

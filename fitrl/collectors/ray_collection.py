@@ -313,6 +313,26 @@ def _worker_info(collector) -> dict:
             "fitrl_path": os.path.dirname(os.path.abspath(fitrl.__file__)), "code": code_digest()}
 
 
+def process_gone(pid: int) -> bool:
+    """True if no live process has ``pid`` on this machine (a killed, not yet reaped one, a zombie, counts as
+    gone). Without ``/proc`` (not Linux) a process that still has its pid counts as alive.
+
+    >>> process_gone(os.getpid())
+    False
+    """
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return True
+    except PermissionError:
+        return False  # someone else's process: alive
+    try:
+        with open(f"/proc/{pid}/stat", encoding="ascii", errors="replace") as f:
+            return f.read().rsplit(")", 1)[-1].split()[0] in ("Z", "X")
+    except (OSError, IndexError):
+        return False
+
+
 def _seed_policy(collector, seed: int) -> None:
     """Runs on a worker: its own stream for the warm-up draws and noise (one generator, shared by both)."""
     gen = getattr(collector.policy, "generator", None)
@@ -508,6 +528,12 @@ class RayBatches:
                                  "this code with the job (docs/ray.md)")
 
     def _dead_workers(self) -> list[int]:
+        """The workers that died: those on this node whose process is gone (known at once, whatever the load),
+        else those whose actor Ray reports dead within 30 s."""
+        here = self.ray.get_runtime_context().get_node_id()
+        gone = [i for i, inf in enumerate(self.info) if inf.get("node_id") == here and process_gone(int(inf["pid"]))]
+        if gone:
+            return gone
         refs = [a.__ray_ready__.remote() for a in self.inner.remote_collectors]
         dead = []
         for i, r in enumerate(refs):
