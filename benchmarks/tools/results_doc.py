@@ -264,7 +264,8 @@ def _recipes(results: Path, cell: str, files: Sequence[tuple[str, str]]) -> list
     return out
 
 #: the robustness grids over seeds: (result file, the recipe it measures)
-ROBUSTNESS = (("robustness_robust.json", "the robust recipe"),
+ROBUSTNESS = (("robustness_robust_impratio.json", "the robust recipe in the calibrated cell"),
+              ("robustness_robust.json", "the robust recipe"),
               ("robustness_robust_fbcc.json", "the robust recipe on FBCC's law (`controller.law=fbcc`)"))
 
 
