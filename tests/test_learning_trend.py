@@ -43,3 +43,9 @@ def test_a_file_without_training_evaluations_is_refused(tmp_path, capsys):
     path.write_text(json.dumps({"seeds": {"0": {"teacher": {"T1": 1.0}}}}))
     assert lt.main([str(path)]) == 2
     assert "seed 0 has no train_evals" in capsys.readouterr().err
+
+
+def test_no_late_slope_without_two_evaluations_in_the_second_half(tmp_path):
+    out = lt.file_trend(_seeds_file(tmp_path, [[(0, 0.4), (100, 0.6)]]), early=0, late=100)
+    assert out["seeds"]["0"]["late_slope_per_10k"] is None and out["mean"]["late_slope_per_10k"] is None
+    assert out["mean"]["rise"] == pytest.approx(0.2)

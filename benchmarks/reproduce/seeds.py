@@ -369,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     root = Path(args.runs_dir) / name
     tag = "" if args.which == "best" else f"-{args.which}"  # final: its own files beside best's
     stag = f"-dagger{args.dagger_rounds}" if args.dagger_rounds else ""  # a DAgger student: its own folder and files
-    student_dir = f"student-{'buffer' if not stag else stag[1:]}{tag}"
+    student_dir = f"student{stag or '-buffer'}{tag}"
     jobs: list[Job] = []
 
     def add_eval(name: str, run: Path, method: str, which: str, out: Path, deps: tuple[str, ...],

@@ -67,7 +67,8 @@ def file_trend(path: Path, early: int, late: int) -> dict:
     if not seeds:
         raise ValueError(f"{path}: no seeds")
     keys = ("early", "late", "rise", "late_slope_per_10k")
-    mean = {key: float(np.mean([s[key] for s in seeds.values() if s[key] is not None])) for key in keys}
+    vals = {key: [s[key] for s in seeds.values() if s[key] is not None] for key in keys}
+    mean = {key: float(np.mean(v)) if v else None for key, v in vals.items()}  # None: no seed has a late slope
     return {"config": data.get("config"), "overrides": data.get("overrides"), "seeds": seeds, "mean": mean}
 
 

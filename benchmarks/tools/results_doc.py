@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from benchmarks import RESULTS, ROOT, cell_suffix
+from fitrl.evaluation.force_metrics import TABLE_AXES
 from fitrl.report.paper_numbers import TABLE3, TABLE4_T2, TABLE5_T4
 
 __all__ = ["DOC", "main", "render"]
@@ -206,7 +207,7 @@ RECIPES = (("default", "seeds_calibrated_5.json"), ("robust", "seeds_robust.json
 #: the same in the calibrated cell (``impratio`` fitted): the default recipe's seed table and the robust one's
 RECIPES_IMPRATIO = (("default", "seeds_impratio_fig7.json"), ("robust", "seeds_robust_impratio.json"))
 #: every recipe comparison: (heading's cell, its files)
-RECIPE_SETS = (("the calibrated cell", RECIPES_IMPRATIO), ("the refit cell", RECIPES))
+RECIPE_SETS = (("The calibrated cell", RECIPES_IMPRATIO), ("The refit cell", RECIPES))
 FORCE_KEYS = (("axial_n", "axial N"), ("lateral_n", "lateral N"), ("moment_nm", "moment N·m"))
 
 
@@ -223,7 +224,7 @@ def _recipes(results: Path, cell: str, files: Sequence[tuple[str, str]]) -> list
         return []
     present = [(label, f) for label, f in files if (results / f).is_file()]
     ds = {label: _load(results, f) for label, f in present}
-    out = [f"## {cell[0].upper()}{cell[1:]}: the default recipe beside the robust ones", ""]
+    out = [f"## {cell}: the default recipe beside the robust ones", ""]
     for label, f in present:
         d = ds[label]
         out += [f"- {label}: {source(f, d)}: `{d['provenance']['command']}`; {d['trials_per_task']} episodes per "
@@ -572,7 +573,7 @@ TABLES45_FILES = (("seeds_impratio_fig7.json", "the default recipe (three MTSAC 
                   ("seeds_impratio_residual1.json", "the residual range widened to 1.0 (`controller.residual_fraction=1.0`)"),
                   ("seeds_impratio_dagger2.json", "the student distilled with two DAgger rounds (`seeds.py --dagger-rounds 2`)"))
 TABLES45_PAPER = {"T2": ("Table 4", TABLE4_T2), "T4": ("Table 5", TABLE5_T4)}
-TABLES45_COLUMNS = ("F_x", "F_y", "F_z", "M_x", "M_y", "M_z", "steps")
+TABLES45_COLUMNS = tuple(TABLE_AXES)  # F_x … M_z, steps: the columns seeds.py writes
 
 
 def tables_4_5(results: Path) -> list[str]:
