@@ -25,7 +25,7 @@ from typing import Any
 
 from benchmarks import RESULTS, ROOT, cell_suffix
 from fitrl.evaluation.force_metrics import TABLE_AXES
-from fitrl.report.paper_numbers import TABLE3, TABLE4_T2, TABLE5_T4
+from fitrl.report.paper_numbers import TABLE3, TABLE4_T2, TABLE5_T4, TABLE6
 
 __all__ = ["DOC", "main", "render"]
 
@@ -553,9 +553,12 @@ def _table3_seeds(results: Path, name: str, where: str) -> list[str]:
     out += [f"The paper's order FBCC < MDRL < FVFC-CP < FVFC-MTRL ≤ FVFC-MTRL-PD on these means: "
             f"**{'holds' if holds else 'does not hold'}**.", ""]
     if "mdrl_groups" in d:
-        out += table(["G1–G8 (mean over seeds)", *GROUPS],
-                     [[label, *(pct(d[part]["mean"][g]) for g in GROUPS)]
-                      for part, label in (("mdrl_groups", "MDRL"), ("student_groups", "FVFC-MTRL-PD"))])
+        rows = [[label, *(pct(d["baselines_groups"][key][g]) for g in GROUPS)]
+                for key, label in (("fbcc", "FBCC"), ("fvfc-cp", "FVFC-CP")) if key in d.get("baselines_groups", {})]
+        for part, label, col in (("mdrl_groups", "MDRL", 3), ("student_groups", "FVFC-MTRL-PD", 2)):
+            rows += [[label, *(pct(d[part]["mean"][g]) for g in GROUPS)],
+                     [f"{label} (paper)", *(f"{TABLE6[g][col][1]:g} %" for g in GROUPS)]]
+        out += table(["G1–G8 (mean over seeds; constant gains: one evaluation)", *GROUPS], rows)
     f = d["forces"]["per_seed"]
     out += [f"Force maxima ({d['forces']['metric']}), mean over seeds:", ""]
     rows = []
