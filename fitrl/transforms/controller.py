@@ -36,13 +36,15 @@ from typing import Sequence
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
 from fitrl.transforms.increment import clamp_increment, increment_at_flange
 
 # the gain vector's names, Table 2 bounds and Eq. 14's options live in fitrl.transforms.gains (re-exported here)
-from fitrl.transforms.gains import ACTION_MAPS, DEFAULT_RESIDUAL_FRACTION, GAIN_HIGH, GAIN_LOW, GAIN_NAMES  # noqa: E402
+from fitrl.transforms.gains import (  # noqa: E402
+    ACTION_MAPS, DEFAULT_RESIDUAL_FRACTION, GAIN_HIGH, GAIN_LOW, GAIN_NAMES, unit_action_spec,
+)
 
 _GAIN_LOW_NP, _GAIN_HIGH_NP = GAIN_LOW.numpy(), GAIN_HIGH.numpy()  # views of the same memory
 
@@ -279,12 +281,7 @@ class FVFCController(Transform):
         return tensordict_reset
 
     def transform_action_spec(self, action_spec):
-        if isinstance(action_spec, Composite):
-            action_spec = action_spec.clone()
-            action_spec["action"] = self.transform_action_spec(action_spec["action"])
-            return action_spec
-        shape = action_spec.shape[:-1] + (max(self.action_dim, 1),)
-        return Bounded(-1.0, 1.0, shape=shape, dtype=torch.float32, device=action_spec.device)
+        return unit_action_spec(action_spec, self.action_dim)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         n = observation_spec.shape

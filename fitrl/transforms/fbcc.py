@@ -58,9 +58,10 @@ from typing import Sequence
 
 import torch
 from tensordict import TensorDictBase
-from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
+from fitrl.transforms.gains import unit_action_spec
 from fitrl.transforms.increment import clamp_increment, increment_at_flange
 
 FBCC_GAIN_NAMES = ("k_Fx", "k_Fy", "k_Fz", "k_Mx", "k_My", "k_Mz", "k_Cx", "k_Cy", "d_ins")
@@ -246,12 +247,7 @@ class FBCCController(Transform):
         return self._write(tensordict_reset, self._last)
 
     def transform_action_spec(self, action_spec):
-        if isinstance(action_spec, Composite):
-            action_spec = action_spec.clone()
-            action_spec["action"] = self.transform_action_spec(action_spec["action"])
-            return action_spec
-        shape = action_spec.shape[:-1] + (max(self.action_dim, 1),)
-        return Bounded(-1.0, 1.0, shape=shape, dtype=torch.float32, device=action_spec.device)
+        return unit_action_spec(action_spec, self.action_dim)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         n = observation_spec.shape

@@ -11,6 +11,7 @@ Examples:
 from __future__ import annotations
 
 import torch
+from torchrl.data import Bounded, Composite, TensorSpec
 
 GAIN_NAMES = ("k_Fx", "k_Fy", "k_Fz", "k_Mx", "k_My", "k_Mz", "k_Vx", "k_Vy", "k_Valpha", "k_Vbeta")
 
@@ -25,4 +26,25 @@ DEFAULT_RESIDUAL_FRACTION = 0.4
 #: Eq. 14's maps of an action a ∈ [−1, 1] to gains: ``residual`` (k̂ + a · r · half-range) | ``bounds``
 ACTION_MAPS = ("residual", "bounds")
 
-__all__ = ["ACTION_MAPS", "DEFAULT_RESIDUAL_FRACTION", "GAIN_HIGH", "GAIN_LOW", "GAIN_NAMES"]
+
+
+def unit_action_spec(action_spec: TensorSpec, action_dim: int) -> TensorSpec:
+    """The actor's action a ∈ [−1, 1]^d (Eq. 14's input) in place of the env's pose increment spec.
+
+    A :class:`~torchrl.data.Composite` keeps its other entries and has its ``"action"`` replaced;
+    ``action_dim`` 0 (a fixed-gain controller) still declares one dummy entry, as TorchRL needs one.
+
+    Examples:
+        >>> from torchrl.data import Unbounded
+        >>> unit_action_spec(Unbounded(shape=(4, 6)), 10).shape
+        torch.Size([4, 10])
+    """
+    if isinstance(action_spec, Composite):
+        action_spec = action_spec.clone()
+        action_spec["action"] = unit_action_spec(action_spec["action"], action_dim)
+        return action_spec
+    shape = action_spec.shape[:-1] + (max(action_dim, 1),)
+    return Bounded(-1.0, 1.0, shape=shape, dtype=torch.float32, device=action_spec.device)
+
+
+__all__ = ["ACTION_MAPS", "DEFAULT_RESIDUAL_FRACTION", "GAIN_HIGH", "GAIN_LOW", "GAIN_NAMES", "unit_action_spec"]
