@@ -6,7 +6,7 @@ control steps, wall-clock and memory per stage), other default-run results side 
 seed table side by side (``seeds_*.json``), Table 3 over seeds in the refit cell (``TABLE3_SEEDS``), the
 refit cell's default and robust recipes per seed (``RECIPES``), the robust recipe end to end
 (``ROBUST_RUN``), the robust recipe's robustness grid (``ROBUSTNESS``), and the observed-depth oracle schedule
-(``oracle_schedule_observed*_switch*.json``, ``ORACLE_REFIT``). Each table names its file and the commit
+(``ORACLE_CELLS``). Each table names its file and the commit
 and date of that file's ``provenance``. ``tests/test_results_doc.py`` checks that the committed page is what this writes.
 
 Usage:
@@ -318,18 +318,20 @@ def _robustness_grid(name: str, recipe: str, d: dict) -> list[str]:
     return out
 
 
-#: the schedule re-run in the refit cell (its own name: the files above are the first cell's)
-ORACLE_REFIT = "oracle_schedule_observed_refit*.json"
+#: the schedule re-run in later cells, each under its own name (the ``_switch`` files are the first cell's,
+#: 2026-12-17): file pattern, the cell it ran in
+ORACLE_CELLS = (("oracle_schedule_observed*_switch*.json", "the first cell"),
+                ("oracle_schedule_observed_refit*.json", "`realistic-v1`"),
+                ("oracle_schedule_observed_impratio*.json", "`realistic`"))
 
 
 def oracle(results: Path) -> list[str]:
-    files = sorted(results.glob("oracle_schedule_observed*_switch*.json")) + sorted(results.glob(ORACLE_REFIT))
     rows = []
-    for f in files:
+    for f, cell in ((f, cell) for pattern, cell in ORACLE_CELLS for f in sorted(results.glob(pattern))):
         d = json.loads(f.read_text())
         for s in d["settings"]:
             per = s["per_task"]
-            rows.append([source(f.name, d), f"{s['switch_mm']:g}", f"{s['k_Fz_entry']:.3g} / {s['k_Fz_inside']:.3g}",
+            rows.append([source(f.name, d), cell, f"{s['switch_mm']:g}", f"{s['k_Fz_entry']:.3g} / {s['k_Fz_inside']:.3g}",
                          d["trials"],
                          *(pct(per[c]["success"]) if c in per else "–" for c in (*SUBTASKS, *GROUPS)),
                          pct(min((v["success"] for k, v in per.items() if k.startswith("f")), default=None))
@@ -339,7 +341,7 @@ def oracle(results: Path) -> list[str]:
              "range until the switch depth, at its stiff end after, every other gain at k̂ (the cell's at the "
              "file's commit) — no learning; how far the benchmark's targets are reachable.",
              ""]
-            + table(["file", "switch (mm)", "k_F,z entry / inside", "trials", *SUBTASKS, *GROUPS, "sweep lowest"], rows))
+            + table(["file", "cell", "switch (mm)", "k_F,z entry / inside", "trials", *SUBTASKS, *GROUPS, "sweep lowest"], rows))
 
 
 CALIBRATION = "calibrate_cell.json"
