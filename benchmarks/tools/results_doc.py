@@ -205,7 +205,7 @@ def seed_tables(results: Path) -> list[str]:
 RECIPES = (("default", "seeds_calibrated_5.json"), ("robust", "seeds_robust.json"),
            ("robust, FBCC law", "seeds_robust_fbcc.json"))
 #: the same in the calibrated cell (``impratio`` fitted): the default recipe's seed table and the robust one's
-RECIPES_IMPRATIO = (("default", "seeds_impratio_fig7.json"), ("robust", "seeds_robust_impratio.json"))
+RECIPES_IMPRATIO = (("default", "seeds_impratio_default5.json"), ("robust", "seeds_robust_impratio.json"))
 #: every recipe comparison: (heading's cell, its files)
 RECIPE_SETS = (("The calibrated cell", RECIPES_IMPRATIO), ("The refit cell", RECIPES))
 FORCE_KEYS = (("axial_n", "axial N"), ("lateral_n", "lateral N"), ("moment_nm", "moment N·m"))
@@ -575,6 +575,7 @@ def _table3_seeds(results: Path, name: str, where: str) -> list[str]:
 
 #: seed tables with the paper's Tables 4–5 per cell (``forces.tables_4_5``): result file, what it measured
 TABLES45_FILES = (("seeds_impratio_fig7.json", "the default recipe (three MTSAC seeds of the Fig. 7 comparison)"),
+                  ("seeds_impratio_default5.json", "the default recipe on five seeds (seeds 0–2 those of the Fig. 7 comparison)"),
                   ("seeds_impratio_residual1.json", "the residual range widened to 1.0 (`controller.residual_fraction=1.0`)"),
                   ("seeds_impratio_dagger2.json", "the student distilled with two DAgger rounds (`seeds.py --dagger-rounds 2`)"))
 TABLES45_PAPER = {"T2": ("Table 4", TABLE4_T2), "T4": ("Table 5", TABLE5_T4)}
