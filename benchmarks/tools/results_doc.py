@@ -5,7 +5,7 @@ control steps, wall-clock and memory per stage), other default-run results side 
 (``seeds_default_l2.json``: per seed teacher, student, groups, fit sweep, DR, PD − DR, forces), every
 seed table side by side (``seeds_*.json``), Table 3 over seeds in the refit cell (``TABLE3_SEEDS``), the
 refit cell's default and robust recipes per seed (``RECIPES``), the robust recipe end to end
-(``ROBUST_RUN``), the robust recipe's robustness grid (``ROBUSTNESS``), and the observed-depth oracle schedule
+(``ROBUST_RUNS``), the robust recipe's robustness grid (``ROBUSTNESS``), and the observed-depth oracle schedule
 (``ORACLE_CELLS``). Each table names its file and the commit
 and date of that file's ``provenance``. ``tests/test_results_doc.py`` checks that the committed page is what this writes.
 
@@ -495,6 +495,9 @@ def hard_friction_training(results: Path) -> list[str]:
 
 
 ROBUST_RUN = "robust_run.json"
+#: ``fitrl run --config robust`` per cell, newest first: result file, the cell it ran in
+ROBUST_RUNS = (("robust_run_impratio.json", "in the calibrated cell (`realistic`, `impratio` fitted)"),
+               (ROBUST_RUN, "in the refit cell (`realistic-v1`)"))
 TABLE3_SEEDS = "seeds_calibrated_mdrl.json"
 #: every Table 3 over seeds, newest cell first: result file, the cell it was measured in
 TABLE3_SEEDS_FILES = (("seeds_impratio_mdrl.json", "the calibrated cell (`realistic`, `impratio` fitted)"),
@@ -505,12 +508,15 @@ TABLE3_ORDER = (("fbcc", "FBCC"), ("mdrl", "MDRL"), ("fvfc-cp", "FVFC-CP"), ("fv
 
 
 def robust_run(results: Path) -> list[str]:
-    """``fitrl run --config robust`` end to end (``ROBUST_RUN``): wall-clock, success per method, stages.
-    Nothing when the file is absent."""
-    if not (results / ROBUST_RUN).is_file():
-        return []
-    d = _load(results, ROBUST_RUN)
-    out = _run_header("## The robust recipe end to end (`fitrl run --config robust`)", ROBUST_RUN, d,
+    """``fitrl run --config robust`` end to end in each cell (:data:`ROBUST_RUNS`): wall-clock, success per
+    method, stages. Nothing for a file that is absent."""
+    return [line for name, where in ROBUST_RUNS if (results / name).is_file()
+            for line in _robust_run(results, name, where)]
+
+
+def _robust_run(results: Path, name: str, where: str) -> list[str]:
+    d = _load(results, name)
+    out = _run_header(f"## The robust recipe end to end (`fitrl run --config robust`) {where}", name, d,
                       f". {d['trials_per_cell']} trials per cell, evaluation seed {d['eval_seed']}. One run is one seed.")
     rows = [_success_row(d, key, label, ["G6", "G7", "G8"]) for key, label in METHODS if key in d["subtasks"]]
     out += table(["method", *SUBTASKS, "G1–G8 mean", "G6", "G7", "G8"], rows)
