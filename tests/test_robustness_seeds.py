@@ -11,6 +11,13 @@ def rows(*success):
     return {"rows": [{"success_rate": s} for s in success]}
 
 
+def test_a_relative_and_an_absolute_runs_dir_name_the_same_cached_runs(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    relative = rs.config_root("runs/seeds", "configs/robust.yaml")
+    assert relative == rs.config_root(tmp_path / "runs" / "seeds", "robust")
+    assert relative.is_absolute() and relative.name == "robust"
+
+
 def test_below_base_misses_and_margin_are_counted_per_cell():
     c = rs.compare(rows(0.95, 0.88, 0.5, 0.3), rows(0.9, 0.95, 0.4, 0.2), rows(0.95, 0.9, 0.6, 0.1),
                    ["a", "b", "c", "d"])

@@ -41,6 +41,16 @@ def _log(msg: str) -> None:
     print(msg, file=sys.stderr, flush=True)  # stdout is the result JSON alone
 
 
+def config_root(runs_dir: str | Path, config: str) -> Path:
+    """The seeds folder of ``config`` in ``runs_dir``, as an absolute path: the evaluations' cache keys name
+    their run folders by it, so a call with a relative ``--runs-dir`` reuses one made with the absolute path.
+
+    >>> config_root("runs/x", "configs/robust.yaml") == config_root(Path.cwd() / "runs" / "x", "robust")
+    True
+    """
+    return (Path(runs_dir) / Path(config).stem).resolve()
+
+
 def _read_cached(path: Path, key: dict) -> dict | None:
     """The result ``path`` holds for ``key``, else None."""
     if path.is_file():
@@ -102,7 +112,7 @@ def main(argv: list[str] | None = None) -> int:
         raise SystemExit(f"robustness_seeds: --seed-list={args.seed_list!r}: expected comma-separated integers")
     if not seeds:
         raise SystemExit(f"robustness_seeds: --seed-list={args.seed_list!r}: no seed")
-    root = Path(args.runs_dir) / Path(args.config).stem
+    root = config_root(args.runs_dir, args.config)
     methods = ["fvfc-mtrl-pd"] + ([] if args.no_dr else ["dr"])
     runs = {k: {m: d for m, d in (("fvfc-mtrl-pd", root / f"seed{k}" / "student-buffer"), ("dr", root / f"dr-seed{k}"))
                 if m in methods} for k in seeds}
