@@ -1,8 +1,9 @@
 # The robust recipe (beyond the paper; issue 32): fitrl train --config robust, or fitrl run robust
 # (configs/run/robust.yaml). Merged over configs/default.yaml (the paper-faithful default, unchanged).
 #
-# MEASURED in today's cell (realistic, impratio fitted) on seeds 0-1 (seeds_robust_impratio.json): the student's G1-G8
-# mean is 64.88 / 66.75 % (default recipe 71.38 / 64.75 %), T1-T4 68-86 %; the targets are not met (docs/robust.md).
+# MEASURED in today's cell (realistic, impratio fitted) on seeds 0-4 (seeds_robust_impratio.json): the student's G1-G8
+# mean is 60.62-66.75 % (default recipe 63.25-71.62 % on the same seeds, seeds_impratio_default5.json), T1-T4 mean
+# 76.25 % (default 79.1 %); the targets are not met (docs/robust.md).
 # MEASURED ON FIVE SEEDS in the refit cell (docs/robust.md; the tables in docs/learning.md): the student's
 # G1-G8 mean is 74.25-83.5 % on seeds 0-4 (default recipe 73.37-81.75 % on the same seeds), DR under this recipe
 # is level with it (PD - DR -1.7 points on G1-G8), and the targets are not met. The levers below are built
