@@ -36,7 +36,9 @@ from __future__ import annotations
 import os
 import socket
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
+from datetime import timedelta
 from pathlib import Path
 from typing import Any, Callable, Iterator, Sequence
 
@@ -71,6 +73,9 @@ CPUS_PER_WORKER = 1
 #: ``total_frames`` of the RayCollector: its loop runs while ``collected < total_frames`` and
 #: ``-1`` collects nothing in torchrl 0.14.1; the training loop decides when to stop.
 FRAMES_FOREVER = 2**62
+#: Seconds the driver waits for the workers to join the gloo group of the first weight sync. TorchRL 0.14.1 fixes
+#: 60 s (``torchrl.weight_update._ray._DIST_TIMEOUT``), too short when other jobs starve the workers' start.
+FIRST_SYNC_TIMEOUT_S = 180.0
 #: Seed distance between workers (env and policy RNG), far from the resume offset 1_000_003.
 WORKER_SEED_STRIDE = 1_000
 #: ``FITRL_RAY_SHIP_CODE=1``: joining a cluster, ship this fitrl package to every node (runtime_env py_modules).
@@ -404,6 +409,38 @@ class RayWorkers:
             self.collector.push_weights(force=updated)
 
 
+@contextmanager
+def first_sync_timeout(seconds: float) -> Iterator[None]:
+    """Give TorchRL's weight-sync rendezvous at least ``seconds`` while the block runs (its first sync).
+
+    TorchRL 0.14.1 reads ``torchrl.weight_update._ray._DIST_TIMEOUT`` (60 s) on the driver when it builds the gloo
+    group, so it is raised here for that call and restored after; nothing changes where the name is absent.
+
+    Examples:
+        >>> from torchrl.weight_update import _ray as sync
+        >>> before = sync._DIST_TIMEOUT
+        >>> with first_sync_timeout(180.0):
+        ...     sync._DIST_TIMEOUT.total_seconds()
+        180.0
+        >>> sync._DIST_TIMEOUT == before
+        True
+    """
+    try:
+        from torchrl.weight_update import _ray as sync
+    except ImportError:  # no Ray weight sync in this torchrl
+        yield
+        return
+    before = getattr(sync, "_DIST_TIMEOUT", None)
+    if not isinstance(before, timedelta):
+        yield
+        return
+    sync._DIST_TIMEOUT = max(before, timedelta(seconds=seconds))
+    try:
+        yield
+    finally:
+        sync._DIST_TIMEOUT = before
+
+
 class RayBatches:
     """A started ``torchrl.collectors.Collector(..., backend="ray", sync=True)`` with fitrl's bookkeeping.
 
@@ -442,7 +479,8 @@ class RayBatches:
             ray.get([a.__ray_call__.remote(_seed_policy, s) for a, s in zip(actors, workers.policy_seeds)])
             self.stats["build_s"] = time.perf_counter() - t0
             t1 = time.perf_counter()
-            self.inner.update_policy_weights_()  # the learner's weights and warm-up flag, before the first batch
+            with first_sync_timeout(FIRST_SYNC_TIMEOUT_S):
+                self.inner.update_policy_weights_()  # the learner's weights and warm-up flag, before the first batch
             self.stats["first_sync_s"] = time.perf_counter() - t1
         except BaseException:
             self.inner.shutdown()
