@@ -112,3 +112,19 @@ def test_each_cell_gets_its_own_recipe_comparison(tmp_path: Path) -> None:
     assert row.split(" | ")[2] == " / ".join(f"{round(100 * s0[t])}" for t in results_doc.SUBTASKS)
     (tmp_path / results_doc.RECIPES_IMPRATIO[1][1]).unlink()
     assert results_doc.recipes(tmp_path) == []
+
+
+def test_table3_groups_and_schedules_name_the_paper_row_and_the_cell(tmp_path: Path) -> None:
+    """Table 3 over seeds prints the paper's Table 6 row under the measured one; each schedule file names its cell."""
+    for name in ("seeds_impratio_mdrl.json", "oracle_schedule_observed_impratio.json"):
+        shutil.copy(RESULTS / name, tmp_path / name)
+    d = json.loads((tmp_path / "seeds_impratio_mdrl.json").read_text())
+    d["student_groups"]["mean"]["G7"] = 0.555
+    (tmp_path / "seeds_impratio_mdrl.json").write_text(json.dumps(d))
+    page = "\n".join(results_doc.table3_seeds(tmp_path))
+    rows = page.splitlines()
+    pd = rows.index(next(r for r in rows if r.startswith("| FVFC-MTRL-PD | ") and "55.5 %" in r))
+    assert rows[pd + 1] == "| FVFC-MTRL-PD (paper) | 100 % | 100 % | 98 % | 100 % | 96 % | 100 % | 92 % | 88 % |"
+    assert "| MDRL (paper) | 76 % | 82 % | 22 % | 36 % | 52 % | 68 % | 0 % | 0 % |" in rows
+    schedules = [r for r in results_doc.oracle(tmp_path) if r.startswith("| `benchmarks/results/oracle")]
+    assert len(schedules) == 2 and all(r.split(" | ")[1] == "`realistic`" for r in schedules)

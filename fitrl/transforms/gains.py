@@ -27,7 +27,6 @@ DEFAULT_RESIDUAL_FRACTION = 0.4
 ACTION_MAPS = ("residual", "bounds")
 
 
-
 def unit_action_spec(action_spec: TensorSpec, action_dim: int) -> TensorSpec:
     """The actor's action a ∈ [−1, 1]^d (Eq. 14's input) in place of the env's pose increment spec.
 
