@@ -101,8 +101,9 @@ def test_tables_4_5_over_seeds_follow_the_json_beside_the_papers_rows(tmp_path: 
 def test_each_cell_gets_its_own_recipe_comparison(tmp_path: Path) -> None:
     """The calibrated cell's default and robust seed tables render under their own heading, before the refit
     cell's; a cell whose robust file is absent gives nothing."""
-    for _, name in results_doc.RECIPES_IMPRATIO:
-        shutil.copy(RESULTS / name, tmp_path / name)
+    for _, name in results_doc.RECIPES_IMPRATIO:  # the third (FBCC's law) is optional
+        if (RESULTS / name).is_file():
+            shutil.copy(RESULTS / name, tmp_path / name)
     page = results_doc.recipes(tmp_path)
     assert "## The calibrated cell: the default recipe beside the robust ones" in page
     assert not any(line.startswith("## The refit cell") for line in page)  # its files are not in tmp_path

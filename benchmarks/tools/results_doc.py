@@ -204,8 +204,10 @@ def seed_tables(results: Path) -> list[str]:
 #: a later one is shown when its file exists
 RECIPES = (("default", "seeds_calibrated_5.json"), ("robust", "seeds_robust.json"),
            ("robust, FBCC law", "seeds_robust_fbcc.json"))
-#: the same in the calibrated cell (``impratio`` fitted): the default recipe's seed table and the robust one's
-RECIPES_IMPRATIO = (("default", "seeds_impratio_default5.json"), ("robust", "seeds_robust_impratio.json"))
+#: the same in the calibrated cell (``impratio`` fitted): the default recipe's seed table, the robust one's and, when
+#: its file exists, the robust recipe's on FBCC's law
+RECIPES_IMPRATIO = (("default", "seeds_impratio_default5.json"), ("robust", "seeds_robust_impratio.json"),
+                    ("robust, FBCC law", "seeds_robust_fbcc_impratio.json"))
 #: every recipe comparison: (heading's cell, its files)
 RECIPE_SETS = (("The calibrated cell", RECIPES_IMPRATIO), ("The refit cell", RECIPES))
 FORCE_KEYS = (("axial_n", "axial N"), ("lateral_n", "lateral N"), ("moment_nm", "moment N·m"))
