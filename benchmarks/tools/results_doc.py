@@ -268,6 +268,8 @@ def _recipes(results: Path, cell: str, files: Sequence[tuple[str, str]]) -> list
 
 #: the robustness grids over seeds: (result file, the recipe it measures)
 ROBUSTNESS = (("robustness_robust_impratio.json", "the robust recipe in the calibrated cell"),
+              ("robustness_robust_fbcc_impratio.json",
+               "the robust recipe on FBCC's law (`controller.law=fbcc`) in the calibrated cell"),
               ("robustness_robust.json", "the robust recipe"),
               ("robustness_robust_fbcc.json", "the robust recipe on FBCC's law (`controller.law=fbcc`)"))
 
