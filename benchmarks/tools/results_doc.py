@@ -498,10 +498,9 @@ def hard_friction_training(results: Path) -> list[str]:
     return out
 
 
-ROBUST_RUN = "robust_run.json"
 #: ``fitrl run --config robust`` per cell, newest first: result file, the cell it ran in
 ROBUST_RUNS = (("robust_run_impratio.json", "in the calibrated cell (`realistic`, `impratio` fitted)"),
-               (ROBUST_RUN, "in the refit cell (`realistic-v1`)"))
+               ("robust_run.json", "in the refit cell (`realistic-v1`)"))
 TABLE3_SEEDS = "seeds_calibrated_mdrl.json"
 #: every Table 3 over seeds, newest cell first: result file, the cell it was measured in
 TABLE3_SEEDS_FILES = (("seeds_impratio_mdrl.json", "the calibrated cell (`realistic`, `impratio` fitted)"),
