@@ -152,13 +152,17 @@ def test_training_record_reads_the_best_step_and_every_training_evaluation(tmp_p
     from fitrl.training.run import run_train
 
     run = tmp_path / "tiny"
-    run_train([], config="tiny", run_dir=str(run), echo=lambda *a, **k: None)
+    run_train(["eval.select=validation", "eval.validation=[{fit_mm: -0.045, chamfer_mm: 0.05}]"], config="tiny",
+              run_dir=str(run), echo=lambda *a, **k: None)
     rec = seeds.training_record(run)
     evals = [json.loads(x) for x in (run / "logs" / "eval.jsonl").read_text().splitlines()]
     assert [e["step"] for e in rec["train_evals"]] == [e["step"] for e in evals] and evals
     assert rec["train_evals"][0]["success"] == {t: v["success"] for t, v in evals[0]["tasks"].items()}
+    assert rec["train_evals"][0]["validation"] == {"V1": evals[0]["validation"]["V1"]["success"]}
     meta = json.loads((run / "actor_meta.json").read_text())
     assert rec["best_step"] == meta["weights"]["best"]["step"] in [e["step"] for e in evals]
+    kept = next(e for e in evals if e["step"] == rec["best_step"])
+    assert rec["best_key"][1] == kept["validation"]["V1"]["success"]  # the key's weakest validation cell
     assert rec["steps"] == json.loads((run / "summary.json").read_text())["steps"]
 
 

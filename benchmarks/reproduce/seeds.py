@@ -252,17 +252,24 @@ def evaluate_mdrl(root: Path, trials: int, seed: int, out: Path, groups: bool = 
 
 def training_record(run: Path) -> dict:
     """What a finished training run says about itself: env steps, wall seconds, the step and training
-    score of its best actor (``actor_meta.json``), and every training evaluation's success per task
-    (``logs/eval.jsonl``: the swings between checkpoints)."""
+    score of its best actor (``actor_meta.json``) and the key it was kept by (``best_key``,
+    :func:`fitrl.training.trainer.selection_key`), and every training evaluation's success per task and, with
+    ``eval.validation``, per validation cell (``logs/eval.jsonl``: the swings between checkpoints)."""
     from fitrl.models.saved_actor import read_meta
 
     summary = json.loads((run / "summary.json").read_text())
     best = read_meta(run)["weights"]["best"]
     evals = [json.loads(line) for line in (run / "logs" / "eval.jsonl").read_text().splitlines() if line.strip()]
+
+    def record(e: dict) -> dict:
+        out = {"step": e["step"], "updates": e["updates"], "success": {t: v["success"] for t, v in e["tasks"].items()}}
+        if e.get("validation"):
+            out["validation"] = {v: r["success"] for v, r in e["validation"].items()}
+        return out
+
     return {"steps": summary.get("steps"), "train_seconds": summary.get("wall_s"),
             "best_step": best.get("step"), "best_mean_success": best.get("mean_success"),
-            "train_evals": [{"step": e["step"], "updates": e["updates"],
-                             "success": {t: v["success"] for t, v in e["tasks"].items()}} for e in evals]}
+            "best_key": (summary.get("best") or {}).get("key"), "train_evals": [record(e) for e in evals]}
 
 
 def _train_job(name: str, run: Path, config: str, overrides: list[str], log: Path) -> Job | None:

@@ -498,9 +498,10 @@ def hard_friction_training(results: Path) -> list[str]:
     return out
 
 
-#: ``fitrl run --config robust`` per cell, newest first: result file, the cell it ran in
-ROBUST_RUNS = (("robust_run_impratio.json", "in the calibrated cell (`realistic`, `impratio` fitted)"),
-               ("robust_run.json", "in the refit cell (`realistic-v1`)"))
+#: ``fitrl run`` with a robust recipe, newest first: result file, the run config, the cell it ran in
+ROBUST_RUNS = (("robust_fbcc_run_impratio.json", "robust-fbcc", "in the calibrated cell (`realistic`, `impratio` fitted)"),
+               ("robust_run_impratio.json", "robust", "in the calibrated cell (`realistic`, `impratio` fitted)"),
+               ("robust_run.json", "robust", "in the refit cell (`realistic-v1`)"))
 TABLE3_SEEDS = "seeds_calibrated_mdrl.json"
 #: every Table 3 over seeds, newest cell first: result file, the cell it was measured in
 TABLE3_SEEDS_FILES = (("seeds_impratio_mdrl.json", "the calibrated cell (`realistic`, `impratio` fitted)"),
@@ -511,15 +512,15 @@ TABLE3_ORDER = (("fbcc", "FBCC"), ("mdrl", "MDRL"), ("fvfc-cp", "FVFC-CP"), ("fv
 
 
 def robust_run(results: Path) -> list[str]:
-    """``fitrl run --config robust`` end to end in each cell (:data:`ROBUST_RUNS`): wall-clock, success per
-    method, stages. Nothing for a file that is absent."""
-    return [line for name, where in ROBUST_RUNS if (results / name).is_file()
-            for line in _robust_run(results, name, where)]
+    """``fitrl run --config robust`` / ``robust-fbcc`` end to end in each cell (:data:`ROBUST_RUNS`): wall-clock,
+    success per method, stages. Nothing for a file that is absent."""
+    return [line for name, config, where in ROBUST_RUNS if (results / name).is_file()
+            for line in _robust_run(results, name, config, where)]
 
 
-def _robust_run(results: Path, name: str, where: str) -> list[str]:
+def _robust_run(results: Path, name: str, config: str, where: str) -> list[str]:
     d = _load(results, name)
-    out = _run_header(f"## The robust recipe end to end (`fitrl run --config robust`) {where}", name, d,
+    out = _run_header(f"## The robust recipe end to end (`fitrl run --config {config}`) {where}", name, d,
                       f". {d['trials_per_cell']} trials per cell, evaluation seed {d['eval_seed']}. One run is one seed.")
     rows = [_success_row(d, key, label, ["G6", "G7", "G8"]) for key, label in METHODS if key in d["subtasks"]]
     out += table(["method", *SUBTASKS, "G1–G8 mean", "G6", "G7", "G8"], rows)
