@@ -87,6 +87,24 @@ def test_selection_key_validation():
         selection_key({"tasks": {}, "mean_success": 0, "mean_reward": 0}, "validation")
 
 
+def test_selection_key_validation_worst_ranks_the_weakest_cell_first():
+    """Seed 4 of the FBCC-law recipe in the calibrated cell: step 15008 (mean 0.835 over the 10 cells, weakest
+    validation cell 0.25) beat step 50000 (0.805, weakest 0.55) on ``validation``; ``validation_worst`` keeps
+    step 50000's actor."""
+    def res(tasks, val):
+        return {"tasks": {f"T{i + 1}": {"success": x, "reward": 1.0} for i, x in enumerate(tasks)},
+                "validation": {f"V{i + 1}": {"success": x, "reward": 1.0} for i, x in enumerate(val)}}
+    early = res([0.95, 0.95, 0.95, 0.9], [0.7, 1.0, 0.85, 0.9, 0.9, 0.25])
+    late = res([0.95, 0.8, 0.95, 0.7], [0.75, 0.9, 0.65, 0.9, 0.9, 0.55])
+    assert selection_key(early, "validation") > selection_key(late, "validation")
+    assert selection_key(late, "validation_worst") > selection_key(early, "validation_worst")
+    assert selection_key(late, "validation_worst") == pytest.approx((0.55, 0.805, 1.0))
+    with pytest.raises(ValueError, match="needs eval.validation cells"):
+        selection_key({"tasks": {}, "mean_success": 0, "mean_reward": 0}, "validation_worst")
+    with pytest.raises(ConfigError, match=r"eval\.select='validation_worst' ranks actors"):
+        validate_config(load_config("tiny", ["eval.select=validation_worst"]))
+
+
 def test_tiny_run_evaluates_and_logs_the_cells(tmp_path):
     run = tmp_path / "val"
     run_train(["eval.interval=0", "checkpoint.interval=0", "total_steps=64", "eval.select=validation",

@@ -28,7 +28,7 @@ from fitrl.training.checkpoint import (
 )
 from fitrl.training.device import CpuMirror, batch_to
 from fitrl.training.evaluator import EvalRunner
-from fitrl.training.validation import selection_key_validation
+from fitrl.training.validation import selection_key_validation, selection_key_validation_worst
 from fitrl.training.factory import STORE_KEYS, TaskSetup
 from fitrl.training.logs import EpisodeStats, RunLogger
 from fitrl.training.metrics import TrainMetrics, eval_scalars
@@ -43,7 +43,9 @@ def selection_key(res: dict[str, Any], mode: str = "mean") -> tuple[float, ...]:
 
     ``mean``: (mean success, mean reward). ``worst_task``: (the weakest task's success, mean success,
     mean reward): the target is every subtask, and one weak task is not averaged away. ``validation``:
-    :func:`fitrl.training.validation.selection_key_validation` (the ``eval.validation`` cells too).
+    :func:`fitrl.training.validation.selection_key_validation` (the ``eval.validation`` cells too);
+    ``validation_worst``: :func:`fitrl.training.validation.selection_key_validation_worst` (the weakest
+    validation cell first).
 
     Examples:
         >>> r = {"tasks": {"T1": {"success": 0.8}, "T2": {"success": 1.0}}, "mean_success": 0.9, "mean_reward": 5.0}
@@ -57,7 +59,9 @@ def selection_key(res: dict[str, Any], mode: str = "mean") -> tuple[float, ...]:
         return (worst, float(res["mean_success"]), float(res["mean_reward"]))
     if mode == "validation":  # beyond the paper: fitrl.training.validation
         return selection_key_validation(res)
-    raise ValueError(f"eval.select={mode!r}: expected mean, worst_task or validation")
+    if mode == "validation_worst":
+        return selection_key_validation_worst(res)
+    raise ValueError(f"eval.select={mode!r}: expected mean, worst_task, validation or validation_worst")
 
 
 def beats_best(key: tuple[float, ...], trained: bool, best: dict[str, Any], select_untrained: bool = False) -> bool:

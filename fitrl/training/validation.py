@@ -12,7 +12,9 @@ mid-height peg bulge, null = none; ``edge_break_um``: the hole's edge break wher
 null = the cell's). They are evaluated beside the training tasks at every training evaluation (same
 trials, same seed, their own episode seeds) and logged under ``validation``; ``eval.select=validation``
 ranks actors by the mean success over the tasks and the validation cells together, then the weakest
-validation cell, then the mean reward over both.
+validation cell, then the mean reward over both; ``eval.select=validation_worst`` ranks the weakest validation
+cell first, then that mean, then the reward (a maximin key: one cell beyond the training holes that fails is not
+averaged away by the cells that pass).
 
 A validation cell may not be one of the evaluation's cells: one equal (fit to 0.5 µm, chamfer to 1 µm,
 bulge to 0.5 µm) to a batch group G1–G8 (:func:`fitrl.envs.tasks.batch_groups`) or to a point of the
@@ -41,7 +43,8 @@ import numpy as np
 from fitrl.envs.config import MAX_ABS_FIT, GeometryConfig
 from fitrl.envs.tasks import Task, batch_groups, fit_sweep
 
-__all__ = ["VALIDATION_KEYS", "encoded_index", "selection_key_validation", "validation_tasks"]
+__all__ = ["VALIDATION_KEYS", "encoded_index", "selection_key_validation", "selection_key_validation_worst",
+           "validation_tasks"]
 
 VALIDATION_KEYS = ("fit_mm", "chamfer_mm", "deform_um", "edge_break_um")
 _TOL_FIT, _TOL_CHAMFER, _TOL_DEFORM = 0.5e-6, 1e-6, 0.5e-6
@@ -155,3 +158,18 @@ def selection_key_validation(res: Mapping[str, Any]) -> tuple[float, float, floa
     rows = list(res["tasks"].values()) + list(val.values())
     return (float(np.mean([r["success"] for r in rows])), float(min(r["success"] for r in val.values())),
             float(np.mean([r["reward"] for r in rows])))
+
+
+def selection_key_validation_worst(res: Mapping[str, Any]) -> tuple[float, float, float]:
+    """``eval.select=validation_worst``: (the weakest validation cell's success, the mean success over the tasks
+    and validation cells together, the mean reward over both): :func:`selection_key_validation` with its first
+    two terms swapped.
+
+    Examples:
+        >>> r = {"tasks": {"T1": {"success": 1.0, "reward": 9.0}},
+        ...      "validation": {"V1": {"success": 0.5, "reward": 3.0}, "V2": {"success": 0.7, "reward": 5.0}}}
+        >>> selection_key_validation_worst(r)
+        (0.5, 0.7333333333333334, 5.666666666666667)
+    """
+    mean, worst, reward = selection_key_validation(res)
+    return (worst, mean, reward)
