@@ -24,7 +24,7 @@
 # On FBCC's law (controller.law=fbcc, configs/run/robust-fbcc.yaml; docs/robust.md) in the refit cell the same recipe reaches a G1-G8
 # mean of 93.5-97.5 % on the five seeds at 1.9-2.8x the default student's lateral force maxima; it is kept a
 # choice, not this file's default, because of that force.
-# In today's cell, seeds 0-2 (seeds_robust_fbcc_impratio.json): G1-G8 mean 77.12-84 % at 1.46-2.2x the default
+# In today's cell, seeds 0-4 (seeds_robust_fbcc_impratio.json): G1-G8 mean 74.12-84 % at 1.43-2.2x the default
 # student's force maxima.
 # Not levers here (exist, unmeasured for this recipe): network.critic_layer_norm (RLPD LayerNorm; docs/
 # learning.md measured it on the default recipe: slower, level), env.episode.axial_reward_exempt=past_rim.
