@@ -26,6 +26,8 @@
 # choice, not this file's default, because of that force.
 # In today's cell, seeds 0-4 (seeds_robust_fbcc_impratio.json): G1-G8 mean 74.12-84 % at 1.43-2.2x the default
 # student's force maxima.
+# eval.select=validation_worst (the weakest validation cell first) on FBCC's law in today's cell, seeds 1, 2, 4
+# (seeds_robust_fbcc_vworst_impratio.json): G1-G8 mean -2.5 / -5.12 / -1.87 points against validation; not used.
 # Not levers here (exist, unmeasured for this recipe): network.critic_layer_norm (RLPD LayerNorm; docs/
 # learning.md measured it on the default recipe: slower, level), env.episode.axial_reward_exempt=past_rim.
 fit:
