@@ -499,8 +499,9 @@ def hard_friction_training(results: Path) -> list[str]:
 
 
 #: ``fitrl run`` with a robust recipe, newest first: result file, the run config, the cell it ran in
-ROBUST_RUNS = (("robust_fbcc_run_impratio.json", "robust-fbcc", "in the calibrated cell (`realistic`, `impratio` fitted)"),
-               ("robust_run_impratio.json", "robust", "in the calibrated cell (`realistic`, `impratio` fitted)"),
+_IN_CALIBRATED_CELL = "in the calibrated cell (`realistic`, `impratio` fitted)"
+ROBUST_RUNS = (("robust_fbcc_run_impratio.json", "robust-fbcc", _IN_CALIBRATED_CELL),
+               ("robust_run_impratio.json", "robust", _IN_CALIBRATED_CELL),
                ("robust_run.json", "robust", "in the refit cell (`realistic-v1`)"))
 TABLE3_SEEDS = "seeds_calibrated_mdrl.json"
 #: every Table 3 over seeds, newest cell first: result file, the cell it was measured in

@@ -88,7 +88,9 @@ PCGRAD_REDUCTIONS = ("mean", "sum")
 PCGRAD_SCOPES = ("joint", "per_critic")  # = fitrl.training.update.PCGRAD_SCOPES
 STORAGES = ("memmap", "lazy")
 #: how the best actor is picked from the training evaluations (fitrl.training.trainer.selection_key)
-SELECT_MODES = ("mean", "worst_task", "validation", "validation_worst")
+#: the modes that rank on eval.validation's cells (fitrl.training.validation), so need at least one
+VALIDATION_SELECT_MODES = ("validation", "validation_worst")
+SELECT_MODES = ("mean", "worst_task", *VALIDATION_SELECT_MODES)
 #: loss.adam_kernel -> SACUpdater(fused_adam=...): None picks fused where the device supports it.
 ADAM_KERNELS = {"auto": None, "fused": True, "per_parameter": False}
 #: loss.lstm_recurrence -> MTSACLoss(compile_recurrence=...)
@@ -505,7 +507,7 @@ def _check_validation(cfg: DictConfig) -> None:
         validation_tasks(cells, default_chamfer=sim_config(cfg).geometry.chamfer)
     except ValueError as e:
         raise ConfigError(str(e)) from None
-    if cfg.eval.select in ("validation", "validation_worst") and not cells:
+    if cfg.eval.select in VALIDATION_SELECT_MODES and not cells:
         raise ConfigError(f"eval.select={cfg.eval.select!r} ranks actors on eval.validation's cells: give at least one "
                           "(e.g. eval.validation='[{fit_mm: -0.045, chamfer_mm: 0.05}]'), or use eval.select=mean")
 

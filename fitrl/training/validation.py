@@ -154,7 +154,7 @@ def selection_key_validation(res: Mapping[str, Any]) -> tuple[float, float, floa
     """
     val = res.get("validation") or {}
     if not val:
-        raise ValueError("eval.select='validation' needs eval.validation cells (none were evaluated)")
+        raise ValueError("eval.select='validation' / 'validation_worst' needs eval.validation cells (none were evaluated)")
     rows = list(res["tasks"].values()) + list(val.values())
     return (float(np.mean([r["success"] for r in rows])), float(min(r["success"] for r in val.values())),
             float(np.mean([r["reward"] for r in rows])))
