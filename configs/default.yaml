@@ -102,6 +102,7 @@ eval:                  # (run control) deterministic evaluation on the training 
   at_start: false      # also evaluate the untrained actor at step 0 (learning curves)
   online_too: false    # with actor_average on, also evaluate the online actor (eval_online/*, eval_online.jsonl)
   trials: 20           # per task
+  validation_trials: null  # episodes per eval.validation cell; null = eval.trials (more: a steadier selection key, each costs evaluation time)
   seed: 1000           # selection seed set (report on another one with `fitrl evaluate`)
   select: mean         # best actor by: mean (mean success over the tasks, then mean reward) | worst_task (the weakest task's success, then mean success, then mean reward) | validation (beyond the paper: mean success over the tasks and eval.validation's cells, then the weakest cell, then mean reward)
   select_untrained: false  # false: an actor evaluated before the first update (the warm-up's k-hat actor) is kept as best only until a trained one is evaluated | true: it competes with the trained ones (docs/learning.md)

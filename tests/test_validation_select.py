@@ -123,6 +123,34 @@ def test_tiny_run_evaluates_and_logs_the_cells(tmp_path):
     assert best["eval"]["validation"] == rec["validation"]  # the kept actor's evaluation holds the cells
 
 
+def test_validation_trials_sets_the_episodes_per_cell(tmp_path, monkeypatch):
+    """eval.validation_trials runs that many episodes per cell (the tasks keep eval.trials), on the cell's own
+    episode seeds, so a larger count runs a smaller one's episodes first; 0 is refused, naming the value."""
+    import fitrl.training.evaluator as evaluator
+    from fitrl.episodes import episode_seed
+
+    seen: list[list[int]] = []
+
+    def counting(env, pol, seeds, *args, **kwargs):
+        seen.append(list(seeds))
+        return real(env, pol, seeds, *args, **kwargs)
+
+    real = evaluator.run_episodes
+    monkeypatch.setattr(evaluator, "run_episodes", counting)
+    run_train(["eval.interval=0", "checkpoint.interval=0", "total_steps=64", "eval.trials=1",
+               "eval.validation_trials=3", "eval.select=validation",
+               "eval.validation=[{fit_mm: -0.045, chamfer_mm: 0.05}, {fit_mm: 0.015, chamfer_mm: 0}]"],
+              config="tiny", run_dir=str(tmp_path / "v3"), **QUIET)
+    cfg = load_config("tiny")
+    first = int(cfg.fit.n_subtasks)
+    want = [[episode_seed(int(cfg.eval.seed), first + i, k) for k in range(3)] for i in range(2)]
+    assert seen == want  # the tasks' episodes go through evaluate_tasks, one each
+    (rec,) = [json.loads(x) for x in (tmp_path / "v3" / "logs" / "eval.jsonl").read_text().splitlines()]
+    assert all(c["success"] * 3 == pytest.approx(round(c["success"] * 3)) for c in rec["validation"].values())
+    with pytest.raises(ConfigError, match=r"^eval\.validation_trials=0: expected an integer >= 1"):
+        validate_config(load_config("tiny", ["eval.validation_trials=0"]))
+
+
 def test_a_checkpoint_written_before_new_keys_resumes():
     """A checkpoint's config without keys added since (eval.validation, reward.*, env.hole_chamfer_draw_mm)
     matches today's config with those keys at their defaults; a changed value still does not."""

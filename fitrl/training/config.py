@@ -233,6 +233,7 @@ class EvalSchema:
     at_start: bool = MISSING
     online_too: bool = MISSING
     trials: int = ranged(0)
+    validation_trials: Optional[int] = ranged(1)  # episodes per eval.validation cell; null = eval.trials
     seed: int = ranged(0)
     select: Literal[SELECT_MODES] = MISSING  # type: ignore[valid-type]
     select_untrained: bool = MISSING

@@ -21,9 +21,10 @@ class EvalRunner:
     trained on the whole range and evaluated on the subtasks). Returns
     ``{"tasks": {name: {success, reward, steps}}, "mean_success", "mean_reward"}``, plus, with
     ``eval.validation`` cells, ``"validation": {V1: {success, reward, steps, fit_mm, geometry}, …}`` and
-    ``"validation_mean_success"`` (``mean_success`` stays the tasks' alone). Validation episodes have their
+    ``"validation_mean_success"`` (``mean_success`` stays the tasks' alone). Each cell runs
+    ``eval.validation_trials`` episodes (null: ``eval.trials``). Validation episodes have their
     own seeds (``episode_seed(eval.seed, fit.n_subtasks + i, k)``, after the subtasks' keys, so one-subtask
-    runs draw the same ones); a task-encoded actor is told the subtask of
+    runs draw the same ones, and a larger ``validation_trials`` runs the smaller one's episodes first); a task-encoded actor is told the subtask of
     :func:`fitrl.training.validation.encoded_index`.
     """
 
@@ -51,7 +52,8 @@ class EvalRunner:
 
     def _validate(self, pol) -> dict[str, dict]:
         e, out = self.cfg.eval, {}
-        trials, seed, chunk = int(e.trials), int(e.seed), int(e.max_envs)
+        n = e.get("validation_trials")
+        trials, seed, chunk = int(e.trials if n is None else n), int(e.seed), int(e.max_envs)
         first = int(self.cfg.fit.n_subtasks)  # the subtasks' episode keys are 0 .. n - 1
         for i, task in enumerate(self.validation):
             if self.setup.task_encoding:
