@@ -164,6 +164,8 @@ def test_training_record_reads_the_best_step_and_every_training_evaluation(tmp_p
     kept = next(e for e in evals if e["step"] == rec["best_step"])
     assert rec["best_key"][1] == kept["validation"]["V1"]["success"]  # the key's weakest validation cell
     assert rec["steps"] == json.loads((run / "summary.json").read_text())["steps"]
+    assert set(rec["kept_by"]) == {"mean", "worst_task", "validation", "validation_worst"}
+    assert rec["kept_by"]["validation"] == rec["best_step"]  # the replay keeps the step the run kept
 
 
 @pytest.mark.parametrize("which, tag", [("best", ""), ("final", "-final")])

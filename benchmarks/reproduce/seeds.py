@@ -254,8 +254,14 @@ def training_record(run: Path) -> dict:
     """What a finished training run says about itself: env steps, wall seconds, the step and training
     score of its best actor (``actor_meta.json``) and the key it was kept by (``best_key``,
     :func:`fitrl.training.trainer.selection_key`), and every training evaluation's success per task and, with
-    ``eval.validation``, per validation cell (``logs/eval.jsonl``: the swings between checkpoints)."""
+    ``eval.validation``, per validation cell (``logs/eval.jsonl``: the swings between checkpoints), and the step
+    each select mode would have kept from those evaluations (``kept_by``, :func:`fitrl.training.trainer.kept_step`;
+    the validation modes only with validation cells)."""
+    from omegaconf import OmegaConf
+
     from fitrl.models.saved_actor import read_meta
+    from fitrl.training.config import SELECT_MODES, VALIDATION_SELECT_MODES
+    from fitrl.training.trainer import kept_step
 
     summary = json.loads((run / "summary.json").read_text())
     best = read_meta(run)["weights"]["best"]
@@ -267,9 +273,12 @@ def training_record(run: Path) -> dict:
             out["validation"] = {v: r["success"] for v, r in e["validation"].items()}
         return out
 
+    untrained = bool(OmegaConf.load(run / "config.yaml").eval.get("select_untrained", False))
+    modes = [m for m in SELECT_MODES if m not in VALIDATION_SELECT_MODES or all(e.get("validation") for e in evals)]
     return {"steps": summary.get("steps"), "train_seconds": summary.get("wall_s"),
             "best_step": best.get("step"), "best_mean_success": best.get("mean_success"),
-            "best_key": (summary.get("best") or {}).get("key"), "train_evals": [record(e) for e in evals]}
+            "best_key": (summary.get("best") or {}).get("key"), "train_evals": [record(e) for e in evals],
+            "kept_by": {m: kept_step(evals, m, untrained) for m in modes}}
 
 
 def _train_job(name: str, run: Path, config: str, overrides: list[str], log: Path) -> Job | None:

@@ -35,7 +35,7 @@ from fitrl.training.metrics import TrainMetrics, eval_scalars
 from fitrl.training.state import RunState
 from fitrl.training.update import SACUpdater
 
-__all__ = ["TaskChooser", "Trainer", "beats_best", "selection_key", "warming_up"]
+__all__ = ["TaskChooser", "Trainer", "beats_best", "kept_step", "selection_key", "warming_up"]
 
 
 def selection_key(res: dict[str, Any], mode: str = "mean") -> tuple[float, ...]:
@@ -83,6 +83,26 @@ def beats_best(key: tuple[float, ...], trained: bool, best: dict[str, Any], sele
     if not select_untrained:
         return (float(trained), *key) > (float(best.get("trained", True)), *best_key)
     return tuple(key) > best_key
+
+
+def kept_step(evals: Sequence[dict[str, Any]], mode: str, select_untrained: bool = False) -> int | None:
+    """The step whose actor a run would keep as best under ``eval.select=mode``, replaying its training
+    evaluations (``logs/eval.jsonl`` records, in order) through :func:`selection_key` and :func:`beats_best`
+    as :meth:`Trainer.evaluate` does. Reads another key's choice from a finished run without retraining; None
+    for no evaluations.
+
+    Examples:
+        >>> evals = [{"step": 0, "updates": 0, "tasks": {"T1": {"success": 1.0}}, "mean_success": 1.0, "mean_reward": 9.0},
+        ...          {"step": 5, "updates": 3, "tasks": {"T1": {"success": 0.5}}, "mean_success": 0.5, "mean_reward": 2.0}]
+        >>> kept_step(evals, "mean"), kept_step(evals, "mean", select_untrained=True)
+        (5, 0)
+    """
+    best: dict[str, Any] = {"score": None}
+    for e in evals:
+        key, trained = selection_key(e, mode), int(e["updates"]) > 0
+        if beats_best(key, trained, best, select_untrained):
+            best = {"score": key[0], "key": list(key), "trained": trained, "step": int(e["step"])}
+    return best.get("step")
 
 
 def warming_up(step: int, warmup_steps: int, buffers: Sequence) -> bool:
