@@ -102,6 +102,7 @@ eval:                  # (run control) deterministic evaluation on the training 
   at_start: false      # also evaluate the untrained actor at step 0 (learning curves)
   online_too: false    # with actor_average on, also evaluate the online actor (eval_online/*, eval_online.jsonl)
   trials: 20           # per task
+  keep_actors: false   # true: every evaluated actor kept as actors/step_N.pt (load it as which=step:N), to select after training
   validation_trials: null  # episodes per eval.validation cell; null = eval.trials (more: a steadier selection key, each costs evaluation time)
   seed: 1000           # selection seed set (report on another one with `fitrl evaluate`)
   select: mean         # best actor by: mean (mean success over the tasks, then mean reward) | worst_task (the weakest task's success, then mean success, then mean reward) | validation (beyond the paper: mean success over the tasks and eval.validation's cells, then the weakest cell, then mean reward)

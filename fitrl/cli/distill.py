@@ -18,6 +18,7 @@ import logging
 
 from fitrl.common.validate import check_int, check_number
 from fitrl.distillation.run import distill
+from fitrl.models.saved_actor import check_which
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -56,7 +57,8 @@ def add_parser(sub) -> None:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--patience", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--teacher", default="best", choices=["best", "final"])
+    p.add_argument("--teacher", default="best", type=check_which,
+                   help="the teachers' actor: best | final | step:N (a run trained with eval.keep_actors=true)")
     p.add_argument("--dagger-rounds", type=int, default=0, help="DAgger refinement rounds (0: off)")
     p.add_argument("--dagger-episodes", type=int, default=25, help="student episodes per subtask per round")
     p.add_argument("--max-samples", type=int, default=None)

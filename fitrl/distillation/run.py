@@ -188,7 +188,7 @@ def _distill(lock: ExitStack, run_dir: Path, out: str, epochs: int, batch_size: 
         **{k: v for k, v in meta.items() if k not in ("weights", "buffers")},
         "algo": "distilled", "method": "fvfc-mtrl-pd", "obs_shape": [m, d_enc - num_tasks], "task_encoding": False,
         "network": {k: list(v) if isinstance(v, tuple) else v for k, v in student_net.items()},
-        "teacher_run": str(run_dir), "fitrl_version": fitrl.__version__,
+        "teacher_run": str(run_dir), "teacher_weights": teacher, "fitrl_version": fitrl.__version__,
     }
     save_actor(out_dir, student, student_meta, "final", samples=int(data["observation"].shape[0]))
     save_actor(out_dir, student, student_meta, "best", samples=int(data["observation"].shape[0]))
@@ -197,7 +197,7 @@ def _distill(lock: ExitStack, run_dir: Path, out: str, epochs: int, batch_size: 
         "best_val_kl": [float(h["best_val_kl"]) for h in histories],
         "val_mse_loc": [float(h["val_mse_loc"][h["best_epoch"]]) for h in histories],
         "val_mse_scale": [float(h["val_mse_scale"][h["best_epoch"]]) for h in histories],
-        "seconds": round(time.time() - t0, 1), "student_dir": str(out_dir),
+        "seconds": round(time.time() - t0, 1), "student_dir": str(out_dir), "teacher": teacher,
         "histories": histories,
     }
     write_json_atomic(out_dir / "distill.json", json.loads(json.dumps(summary, default=float)))

@@ -34,7 +34,7 @@ from fitrl.envs.tasks import Task
 from fitrl.envs.variation import VariationConfig
 from fitrl.episodes import CellResult, EpisodeRecord
 from fitrl.evaluation.evaluate import check_run_method, evaluate_method
-from fitrl.models.saved_actor import META_FILE, WEIGHT_FILES, load_actor
+from fitrl.models.saved_actor import META_FILE, load_actor, weights_file
 from fitrl.transforms.methods import method_spec
 
 __all__ = ["EVAL_BACKENDS", "EvalCell", "evaluate_cells"]
@@ -121,7 +121,7 @@ def _run_files(cell: EvalCell) -> dict[str, bytes] | None:
     _, meta = load_actor(cell.run_dir, cell.which)
     check_run_method(cell.method, meta, cell.run_dir)
     d = Path(cell.run_dir)
-    return {name: (d / name).read_bytes() for name in (META_FILE, WEIGHT_FILES[cell.which])}
+    return {name: (d / name).read_bytes() for name in (META_FILE, weights_file(cell.which))}
 
 
 def _remote_cell(cell: EvalCell, files: dict[str, bytes] | None):
@@ -134,6 +134,7 @@ def _remote_cell(cell: EvalCell, files: dict[str, bytes] | None):
         return cell.run()
     with tempfile.TemporaryDirectory(prefix="fitrl-eval-") as tmp:
         for name, blob in files.items():
+            (Path(tmp) / name).parent.mkdir(parents=True, exist_ok=True)
             (Path(tmp) / name).write_bytes(blob)
         return replace(cell, run_dir=tmp).run()
 

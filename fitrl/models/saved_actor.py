@@ -1,4 +1,5 @@
-"""Trained actors on disk: ``runs/<name>/actor.pt`` (+ ``actor_best.pt``) and ``actor_meta.json``.
+"""Trained actors on disk: ``runs/<name>/actor.pt`` (+ ``actor_best.pt``, + ``actors/step_<N>.pt`` with
+``eval.keep_actors``) and ``actor_meta.json``.
 
 ``actor*.pt`` is the actor's ``state_dict`` (load with ``weights_only=True``); ``actor_meta.json`` says
 how to rebuild the actor and the env it acts in::
@@ -9,7 +10,8 @@ how to rebuild the actor and the env it acts in::
      "controller": {"mode", "k_hat": [10] ([9] FBCC gains for mode fbcc_rl), "action_map",
                     "residual_fraction", "mdrl_controller" (algo mdrl only: fbcc | fvfc_kv0)},
      "env": {"vision", "variation", "variation_overrides", "frames"},
-     "weights": {"final": {"file", "step"}, "best": {"file", "step", "mean_success"}},
+     "weights": {"final": {"file", "step"}, "best": {"file", "step", "mean_success"},
+                 "step:N": {"file", "step", "mean_success"} (each kept evaluation's actor)},
      "buffers": "buffers/step_…" (saved replay buffers, for distillation), "run_dir"}
 
 The env and controller the meta describes, and the actor as a policy, are built by
@@ -24,6 +26,8 @@ Examples:
     >>> actor, meta = load_actor(run, which="best")
     >>> meta["weights"]["best"]
     {'file': 'actor_best.pt', 'step': 0}
+    >>> weights_file("step:15008"), weights_file("final")
+    ('actors/step_000000015008.pt', 'actor.pt')
 """
 
 from __future__ import annotations
@@ -43,35 +47,61 @@ __all__ = [
     "META_FILE",
     "WEIGHT_FILES",
     "build_actor",
+    "check_which",
     "load_actor",
     "load_tensor_file",
     "read_meta",
     "read_task_agnostic_meta",
     "save_actor",
     "task_agnostic_problems",
+    "weights_file",
 ]
 
 META_FILE = "actor_meta.json"
 WEIGHT_FILES = {"final": "actor.pt", "best": "actor_best.pt"}
 _FORMAT = 1
+_WHICH = "'final', 'best' or 'step:N' (N: an evaluated step of a run trained with eval.keep_actors=true)"
+
+
+def weights_file(which: str) -> str:
+    """The file (relative to the run folder) that holds the actor ``which`` names: ``final`` (``actor.pt``),
+    ``best`` (``actor_best.pt``) or ``step:N``, the actor evaluated at env step N (``actors/step_<N>.pt``, kept
+    with ``eval.keep_actors``); anything else is a ``ValueError`` naming it."""
+    if which in WEIGHT_FILES:
+        return WEIGHT_FILES[which]
+    head, _, n = str(which).partition(":")
+    if head == "step" and n.isdigit():
+        return f"actors/step_{int(n):012d}.pt"
+    raise ValueError(f"which={which!r}: expected {_WHICH}")
+
+
+def check_which(which: str) -> str:
+    """``which`` if :func:`weights_file` accepts it; an argparse ``type`` (its error message names the value)."""
+    import argparse
+
+    try:
+        weights_file(which)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return which
 
 
 def save_actor(run_dir: str | os.PathLike, actor: torch.nn.Module, meta: dict, which: str = "final",
                **info: Any) -> Path:
-    """Write ``actor.pt`` (``which="final"``) or ``actor_best.pt`` and update ``actor_meta.json``.
+    """Write ``actor.pt`` (``which="final"``), ``actor_best.pt`` or ``actors/step_<N>.pt`` (``"step:N"``,
+    :func:`weights_file`) and update ``actor_meta.json``.
 
     ``info`` (e.g. ``step=…``, ``mean_success=…``) is recorded under ``meta["weights"][which]``.
     """
-    if which not in WEIGHT_FILES:
-        raise ValueError(f"which={which!r}: expected one of {sorted(WEIGHT_FILES)}")
     run_dir = Path(run_dir)
-    f = run_dir / WEIGHT_FILES[which]
+    f = run_dir / weights_file(which)
+    f.parent.mkdir(parents=True, exist_ok=True)
     save_torch_atomic({k: v.detach().clone() for k, v in actor.state_dict().items()}, f)
     meta_file = run_dir / META_FILE
     cur = (read_json_object(meta_file, "move it aside; it is rewritten from the run's config")
            if meta_file.exists() else dict(meta))
     cur.update({k: v for k, v in meta.items() if k != "weights"})
-    cur.setdefault("weights", {})[which] = {"file": f.name, **info}
+    cur.setdefault("weights", {})[which] = {"file": f.relative_to(run_dir).as_posix(), **info}
     write_json_atomic(meta_file, cur)
     return f
 
@@ -148,19 +178,24 @@ def build_actor(meta: dict) -> torch.nn.Module:
 def load_actor(run_dir: str | os.PathLike, which: str = "final") -> tuple[torch.nn.Module, dict]:
     """Rebuild the actor saved by ``fitrl train`` in ``run_dir``: returns ``(actor, meta)``.
 
-    ``which``: ``"final"`` (``actor.pt``, the end of training) or ``"best"`` (``actor_best.pt``, the
-    best mean evaluation success during training). Raises on a version or format mismatch.
+    ``which``: ``"final"`` (``actor.pt``, the end of training), ``"best"`` (``actor_best.pt``, the
+    actor ``eval.select`` kept) or ``"step:N"`` (the actor evaluated at step N, :func:`weights_file`).
+    Raises on a version or format mismatch.
     """
     meta = read_meta(run_dir)
-    if which not in WEIGHT_FILES:
-        raise ValueError(f"which={which!r}: expected one of {sorted(WEIGHT_FILES)}")
+    name = weights_file(which)
     if meta.get("fitrl_version") != fitrl.__version__:
         raise ValueError(f"{run_dir}: actor written by fitrl {meta.get('fitrl_version')}, this is fitrl "
                          f"{fitrl.__version__}")
-    f = Path(run_dir) / WEIGHT_FILES[which]
-    other = "final" if which == "best" else "best"
-    advice = (f"use the other weights (--which {other}: {WEIGHT_FILES[other]}) or restore {f.name} from the run "
-              "that wrote it")
+    f = Path(run_dir) / name
+    if which in WEIGHT_FILES:
+        other = "final" if which == "best" else "best"
+        advice = (f"use the other weights (--which {other}: {WEIGHT_FILES[other]}) or restore {f.name} from the run "
+                  "that wrote it")
+    else:
+        kept = sorted(int(k[5:]) for k in meta.get("weights", {}) if k.startswith("step:"))
+        advice = (f"the run kept the actors of steps {kept}" if kept else
+                  "the run kept no evaluated actors (train with eval.keep_actors=true)")
     if not f.exists():
         raise FileNotFoundError(f"{f} not found (which={which!r}): {advice}")
     actor = build_actor(meta)

@@ -234,6 +234,7 @@ class EvalSchema:
     online_too: bool = MISSING
     trials: int = ranged(0)
     validation_trials: Optional[int] = ranged(1)  # episodes per eval.validation cell; null = eval.trials
+    keep_actors: bool = MISSING  # every evaluated actor as actors/step_N.pt (fitrl.models.saved_actor.weights_file)
     seed: int = ranged(0)
     select: Literal[SELECT_MODES] = MISSING  # type: ignore[valid-type]
     select_untrained: bool = MISSING

@@ -218,6 +218,9 @@ class Trainer:
         self._log_eval(res, "eval", self.paths["eval_log"])
         if self.online_evaluator is not None:
             self._log_eval(self.online_evaluator(), "eval_online", self.paths["eval_online_log"])
+        if self.cfg.eval.get("keep_actors", False):  # every evaluated actor, for selection after training
+            save_actor(self.run_dir, self.eval_actor, self.meta, f"step:{self.run.step}", step=self.run.step,
+                       mean_success=res["mean_success"], mean_reward=res["mean_reward"])
         key = selection_key(res, self.cfg.eval.select)
         trained = self.updater.updates > 0
         if beats_best(key, trained, self.run.best, bool(self.cfg.eval.select_untrained)):

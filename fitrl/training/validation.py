@@ -10,7 +10,8 @@ list of synthetic cells (beyond the paper), each a mapping::
 (``fit_mm`` required; ``chamfer_mm``: the hole's 45° chamfer, null = the cell's; ``deform_um``: a
 mid-height peg bulge, null = none; ``edge_break_um``: the hole's edge break where ``chamfer_mm`` is 0,
 null = the cell's). They are evaluated beside the training tasks at every training evaluation (same
-trials, same seed, their own episode seeds) and logged under ``validation``; ``eval.select=validation``
+seed, their own episode seeds, ``eval.validation_trials`` of them per cell, null = ``eval.trials``) and logged
+under ``validation``; ``eval.select=validation``
 ranks actors by the mean success over the tasks and the validation cells together, then the weakest
 validation cell, then the mean reward over both; ``eval.select=validation_worst`` ranks the weakest validation
 cell first, then that mean, then the reward (a maximin key: one cell beyond the training holes that fails is not
