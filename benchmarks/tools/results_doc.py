@@ -271,6 +271,8 @@ def _recipes(results: Path, cell: str, files: Sequence[tuple[str, str]]) -> list
 ROBUSTNESS = (("robustness_robust_impratio.json", "the robust recipe in the calibrated cell"),
               ("robustness_robust_fbcc_impratio.json",
                "the robust recipe on FBCC's law (`controller.law=fbcc`) in the calibrated cell"),
+              ("robustness_robust_fbcc_v100_impratio.json",
+               "the same with `eval.validation_trials=100`: seed 3, the one seed whose kept step changed"),
               ("robustness_robust.json", "the robust recipe"),
               ("robustness_robust_fbcc.json", "the robust recipe on FBCC's law (`controller.law=fbcc`)"))
 
