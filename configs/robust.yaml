@@ -30,7 +30,7 @@
 # (seeds_robust_fbcc_vworst_impratio.json): G1-G8 mean -2.5 / -5.12 / -1.87 points against validation; not used.
 # eval.validation_trials=100 on FBCC's law in today's cell, seeds 0-4 (seeds_robust_fbcc_v100_impratio.json): seed 3
 # keeps a better step (G1-G8 +6.0 points), the others the same, at 1.24-1.47x the training time; not set here
-# until DR (seeds 3-4 measured: same steps, seeds_robust_fbcc_v100_dr_impratio.json) and fitrl run are measured with it.
+# until DR on every seed (seeds 0, 1, 3, 4 measured: seeds_robust_fbcc_v100_dr*_impratio.json) and fitrl run are measured with it.
 # Not levers here (exist, unmeasured for this recipe): network.critic_layer_norm (RLPD LayerNorm; docs/
 # learning.md measured it on the default recipe: slower, level), env.episode.axial_reward_exempt=past_rim.
 fit:
