@@ -74,3 +74,59 @@ def test_a_kept_step_teaches_a_student(kept_run):
     assert summary["teacher"] == f"step:{step}"
     meta = json.loads((kept_run / "student-early" / "actor_meta.json").read_text())
     assert meta["teacher_weights"] == f"step:{step}" and meta["teacher_run"] == str(kept_run)
+
+
+def test_kept_mode_names_the_weights_of_that_keys_step(kept_run):
+    """``kept:MODE`` reads the run's evaluations: every mode's step, through weights that hold its actor."""
+    from fitrl.training.kept import kept_steps, read_evals, resolve_which
+
+    evals, meta = read_evals(kept_run), json.loads((kept_run / "actor_meta.json").read_text())
+    steps = kept_steps(kept_run)
+    assert set(steps) == {"mean", "worst_task"}  # no validation cells in this run: no validation ranking
+    for mode, step in steps.items():
+        assert step == kept_step(evals, mode)
+        name = resolve_which(kept_run, f"kept:{mode}")
+        assert meta["weights"][name]["step"] == step
+    assert resolve_which(kept_run, "kept:mean") == "best"  # the run's own key: its best actor
+    assert resolve_which(kept_run, "final") == "final" and resolve_which(kept_run, "step:5") == "step:5"
+
+
+def test_kept_mode_refusals(kept_run, tmp_path):
+    import shutil
+
+    from fitrl.training.kept import check_which_arg, resolve_which
+
+    with pytest.raises(ValueError, match=r"^which='kept:bogus': expected 'kept:MODE' \(MODE: mean, worst_task, validation"):
+        resolve_which(kept_run, "kept:bogus")
+    with pytest.raises(ValueError, match=r"trained without eval.validation cells, so it has no 'validation' ranking"):
+        resolve_which(kept_run, "kept:validation")
+    with pytest.raises(argparse.ArgumentTypeError, match=r"which='kept:x'"):
+        check_which_arg("kept:x")
+    with pytest.raises(argparse.ArgumentTypeError, match=r"which='later'.*or 'kept:MODE'"):
+        check_which_arg("later")
+    assert check_which_arg("kept:worst_task") == "kept:worst_task"
+    # a key whose step's actor the run did not keep: named, not silently another actor
+    copy = tmp_path / "copy"
+    shutil.copytree(kept_run, copy, ignore=shutil.ignore_patterns("actors"))
+    log = copy / "logs" / "eval.jsonl"
+    record = {"step": 999, "updates": 9, "tasks": {"T1": {"success": 1.0}}, "mean_success": 2.0, "mean_reward": 0.0}
+    log.write_text(log.read_text() + json.dumps(record) + "\n")
+    with pytest.raises(FileNotFoundError, match=r"'mean' keeps step 999, whose actor .* did not keep \(train with "
+                                                r"eval.keep_actors=true"):
+        resolve_which(copy, "kept:mean")
+    with pytest.raises(FileNotFoundError, match=r"eval.jsonl not found: .* is not a finished training run"):
+        resolve_which(tmp_path, "kept:mean")
+
+
+def test_a_kept_key_teaches_a_student_and_is_recorded(kept_run):
+    from fitrl.distillation.run import distill
+    from fitrl.training.kept import resolve_which
+
+    summary = distill(kept_run, out="student-worst", epochs=1, batch_size=32, patience=1,
+                      network={"extractor": "lstm", "lstm_hidden": 8, "lstm_layers": 1, "mlp_hidden": [16]},
+                      teacher="kept:worst_task")
+    name = resolve_which(kept_run, "kept:worst_task")
+    assert summary["teacher"] == name and summary["teacher_asked"] == "kept:worst_task"
+    meta = json.loads((kept_run / "student-worst" / "actor_meta.json").read_text())
+    assert meta["teacher_weights"] == name and meta["teacher_asked"] == "kept:worst_task"
+

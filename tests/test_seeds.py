@@ -1,5 +1,8 @@
 """benchmarks/reproduce/seeds.py: the per-seed summary and bad input refused before any work starts."""
 
+import argparse
+import json
+
 import pytest
 
 from benchmarks.reproduce import seeds
@@ -48,6 +51,7 @@ def test_bad_input_is_refused_before_any_run_folder_is_made(tmp_path, capsys, ar
     (["--dr"], "--dr compares domain randomisation with the student: give --distill too"),
     (["--mdrl"], "--mdrl compares MDRL with the student: give --distill too"),
     (["--distill", "--mdrl", "--which", "final"], "--mdrl with --which='final'"),
+    (["--distill", "--mdrl", "--which", "kept:mean"], "--mdrl with --which='kept:mean'"),
     (["--baselines"], "--baselines compares the constant baselines with the student: give --distill too"),
     (["--dagger-rounds", "2"], "--dagger-rounds 2 refines the distilled student: give --distill too"),
     (["--distill", "--dagger-rounds", "-1"], "--dagger-rounds -1 / --dagger-episodes 25: give rounds >= 0"),
@@ -166,11 +170,16 @@ def test_training_record_reads_the_best_step_and_every_training_evaluation(tmp_p
     assert rec["steps"] == json.loads((run / "summary.json").read_text())["steps"]
     assert set(rec["kept_by"]) == {"mean", "worst_task", "validation", "validation_worst"}
     assert rec["kept_by"]["validation"] == rec["best_step"]  # the replay keeps the step the run kept
+    res = seeds.evaluate_one(run, "fvfc-mtrl", 1, 5, "kept:validation", tmp_path / "kept.json")
+    assert res["which"] == "kept:validation" and res["weights"] == "best"  # the run's own key: its best actor
+    assert json.loads((tmp_path / "kept.json").read_text())["weights"] == "best"
 
 
-@pytest.mark.parametrize("which, tag", [("best", ""), ("final", "-final")])
+@pytest.mark.parametrize("which, tag", [("best", ""), ("final", "-final"),
+                                        ("kept:validation_worst", "-kept-validation_worst")])
 def test_the_final_actor_gets_files_of_its_own(tmp_path, monkeypatch, which, tag):
-    """--which final evaluates and distils the last actor into its own files, beside best's."""
+    """--which final (or kept:MODE, another key's step) evaluates and distils that actor into its own files,
+    beside best's; the distillation resolves the key when the training has finished."""
     planned = planned_jobs(monkeypatch, ["--config", "tiny", "--seed-list", "3", "--distill", "--which", which,
                                          "--runs-dir", str(tmp_path / "runs"), "--result", "-"])
     by_name = {j.name: j for j in planned}
@@ -256,3 +265,11 @@ def test_constant_baselines_run_in_the_cell_of_the_folder_they_are_compared_on(t
     monkeypatch.setattr(ev, "evaluate_method", fake)
     seeds.evaluate_one(run, "fvfc-cp", 1, 0, "best", tmp_path / "out.json")
     assert seen == [("fvfc-cp", 100.0)]
+    assert json.loads((tmp_path / "out.json").read_text())["weights"] == "best"
+
+
+def test_seeds_which_takes_keys_not_steps():
+    assert seeds.seeds_which("kept:validation_worst") == "kept:validation_worst"
+    assert seeds.seeds_which("final") == "final"
+    with pytest.raises(argparse.ArgumentTypeError, match=r"which='step:5': each seed keeps its own steps"):
+        seeds.seeds_which("step:5")

@@ -40,7 +40,11 @@ using the distillation policy", §3.4) into ``seedK/student-daggerN`` and its ow
 
 ``--which final`` evaluates (and, with ``--distill``, distils from) the last actor instead of the best
 training evaluation's, into files of its own (``eval-final-K.json``, ``seedK/student-buffer-final``), so
-both choices sit side by side in one runs folder.
+both choices sit side by side in one runs folder. ``--which kept:MODE`` does the same with the step
+``eval.select=MODE`` would have kept in each seed's run (:mod:`fitrl.training.kept`; the run's ``best`` or
+``final`` actor where it is that step's, else ``actors/step_N.pt``, so train with ``eval.keep_actors=true``):
+one training compared under several selection keys. Each evaluation JSON names the weights it read
+(``weights``), and so does ``seeds.<k>.weights``.
 
 An evaluation whose JSON is already there with the same trials, evaluation seed, checkpoint and cells
 is reused, so adding seeds re-evaluates only the new ones.
@@ -73,6 +77,17 @@ EVAL_SEED = 777  # never a training seed here: training uses seed k and its deri
 
 
 SWEEP_RANGE_MM = (-0.04, 0.04)  # the trained fit range (FitRange): the issue's sweep points lie inside it
+
+
+def seeds_which(which: str) -> str:
+    """``--which``: ``best``, ``final`` or ``kept:MODE`` (one step per seed, so not ``step:N``); an argparse
+    ``type``."""
+    from fitrl.training.kept import check_which_arg
+
+    if check_which_arg(which).startswith("step:"):
+        raise argparse.ArgumentTypeError(f"which={which!r}: each seed keeps its own steps; give best, final or "
+                                         "kept:MODE")
+    return which
 
 
 def eval_params(trials: int, seed: int, which: str, groups: bool, sweep_points: int) -> dict:
@@ -110,13 +125,16 @@ def evaluate_one(run_dir: Path, method: str, trials: int, seed: int, which: str,
     from fitrl.episodes import policy_tasks
     from fitrl.episodes.policy_env import meta_cell, sim_config_from_meta
     from fitrl.models.saved_actor import read_meta
+    from fitrl.training.kept import resolve_which
 
     meta = read_meta(run_dir)
+    weights = resolve_which(run_dir, which)  # kept:MODE: that key's step (best, final or step:N); else which
     tasks = policy_tasks(meta, "train" if meta.get("task_encoding") else "eval")
     variation, config = cell_variation(meta_cell(meta)), sim_config_from_meta(meta)
-    evaluate = functools.partial(evaluate_method, run_dir=str(run_dir), which=which, config=config)
+    evaluate = functools.partial(evaluate_method, run_dir=str(run_dir), which=weights, config=config)
     cells, _ = evaluate(method, tasks, trials, seed, variation)
     res = {"run": str(run_dir), "method": method, **eval_params(trials, seed, which, groups, sweep_points),
+           "weights": weights,
            "success": {c.task: c.success_rate for c in cells}, "rows": [c.row() for c in cells]}
     if groups:
         from fitrl.envs.tasks import batch_groups
@@ -257,15 +275,12 @@ def training_record(run: Path) -> dict:
     ``eval.validation``, per validation cell (``logs/eval.jsonl``: the swings between checkpoints), and the step
     each select mode would have kept from those evaluations (``kept_by``, :func:`fitrl.training.trainer.kept_step`;
     the validation modes only with validation cells)."""
-    from omegaconf import OmegaConf
-
     from fitrl.models.saved_actor import read_meta
-    from fitrl.training.config import SELECT_MODES, VALIDATION_SELECT_MODES
-    from fitrl.training.trainer import kept_step
+    from fitrl.training.kept import kept_steps, read_evals
 
     summary = json.loads((run / "summary.json").read_text())
     best = read_meta(run)["weights"]["best"]
-    evals = [json.loads(line) for line in (run / "logs" / "eval.jsonl").read_text().splitlines() if line.strip()]
+    evals = read_evals(run)
 
     def record(e: dict) -> dict:
         out = {"step": e["step"], "updates": e["updates"], "success": {t: v["success"] for t, v in e["tasks"].items()}}
@@ -273,12 +288,10 @@ def training_record(run: Path) -> dict:
             out["validation"] = {v: r["success"] for v, r in e["validation"].items()}
         return out
 
-    untrained = bool(OmegaConf.load(run / "config.yaml").eval.get("select_untrained", False))
-    modes = [m for m in SELECT_MODES if m not in VALIDATION_SELECT_MODES or all(e.get("validation") for e in evals)]
     return {"steps": summary.get("steps"), "train_seconds": summary.get("wall_s"),
             "best_step": best.get("step"), "best_mean_success": best.get("mean_success"),
             "best_key": (summary.get("best") or {}).get("key"), "train_evals": [record(e) for e in evals],
-            "kept_by": {m: kept_step(evals, m, untrained) for m in modes}}
+            "kept_by": kept_steps(run)}
 
 
 def _train_job(name: str, run: Path, config: str, overrides: list[str], log: Path) -> Job | None:
@@ -297,7 +310,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed-list", default=None, help="comma-separated seeds instead of 0..K-1")
     p.add_argument("--trials", type=int, default=100, help="fresh episodes per subtask")
     p.add_argument("--eval-seed", type=int, default=EVAL_SEED)
-    p.add_argument("--which", default="best", choices=["best", "final"])
+    p.add_argument("--which", default="best", type=seeds_which,
+                   help="best | final | kept:MODE (the step eval.select=MODE keeps, read from each run's evaluations)")
     p.add_argument("--distill", action="store_true", help="also distil a buffer-only student and evaluate it")
     p.add_argument("--dagger-rounds", type=int, default=0,
                    help="with --distill: DAgger rounds after the buffer-only fit (0: the paper's buffer-only student)")
@@ -383,7 +397,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     name = Path(args.config).stem
     root = Path(args.runs_dir) / name
-    tag = "" if args.which == "best" else f"-{args.which}"  # final: its own files beside best's
+    tag = "" if args.which == "best" else f"-{args.which.replace(':', '-')}"  # final, kept:MODE: files beside best's
     stag = f"-dagger{args.dagger_rounds}" if args.dagger_rounds else ""  # a DAgger student: its own folder and files
     student_dir = f"student{stag or '-buffer'}{tag}"
     jobs: list[Job] = []
@@ -456,6 +470,7 @@ def main(argv: list[str] | None = None) -> int:
               "seeds": {str(k): {"teacher": teacher[k]} for k in seeds}, "teacher": summarise(teacher, args.target)}
     for k in seeds:
         result["seeds"][str(k)].update(training_record(root / f"seed{k}"))
+        result["seeds"][str(k)]["weights"] = read(f"eval{tag}-{k}.json").get("weights", args.which)  # what was read
 
     def add_part(part: str, per_seed: dict[int, dict[str, float]]) -> None:
         """Each seed's cells under ``seeds.<k>.<part>`` and their summary under ``<part>``."""

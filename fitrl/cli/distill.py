@@ -18,7 +18,7 @@ import logging
 
 from fitrl.common.validate import check_int, check_number
 from fitrl.distillation.run import distill
-from fitrl.models.saved_actor import check_which
+from fitrl.training.kept import check_which_arg
 
 
 def _check(args: argparse.Namespace) -> None:
@@ -57,8 +57,9 @@ def add_parser(sub) -> None:
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--patience", type=int, default=8)
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--teacher", default="best", type=check_which,
-                   help="the teachers' actor: best | final | step:N (a run trained with eval.keep_actors=true)")
+    p.add_argument("--teacher", default="best", type=check_which_arg,
+                   help="the teachers' actor: best | final | step:N (a run trained with eval.keep_actors=true) | "
+                        "kept:MODE (the step eval.select=MODE would have kept, fitrl.training.kept)")
     p.add_argument("--dagger-rounds", type=int, default=0, help="DAgger refinement rounds (0: off)")
     p.add_argument("--dagger-episodes", type=int, default=25, help="student episodes per subtask per round")
     p.add_argument("--max-samples", type=int, default=None)

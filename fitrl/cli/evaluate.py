@@ -18,7 +18,7 @@ from fitrl.envs.config import MAX_ABS_FIT
 from fitrl.envs.tasks import FitRange, Task, batch_groups, decompose_fit_range
 from fitrl.envs.cells import CELL_NAMES, cell_sim_config, cell_variation
 from fitrl.evaluation.evaluate import evaluate_method, format_rows, select_tasks
-from fitrl.models.saved_actor import check_which
+from fitrl.training.kept import check_which_arg
 from fitrl.transforms.methods import LEARNED_METHODS, METHODS, method_spec
 
 
@@ -134,8 +134,9 @@ def add_parser(sub) -> None:
     p.add_argument("--chamfer-mm", type=float, default=None, help="with --fits: the hole's chamfer in mm (0: none, G7)")
     p.add_argument("--deform-um", type=float, default=None, help="with --fits: a peg bulge of this size in µm (G8)")
     p.add_argument("--run", default=None, help="run folder of a learned method (fitrl train / distill output)")
-    p.add_argument("--which", default="best", type=check_which,
-                   help="actor of a learned method: best | final | step:N (a run trained with eval.keep_actors=true)")
+    p.add_argument("--which", default="best", type=check_which_arg,
+                   help="actor of a learned method: best | final | step:N (a run trained with eval.keep_actors=true) | "
+                        "kept:MODE (the step eval.select=MODE would have kept, fitrl.training.kept)")
     p.add_argument("--trials", type=int, default=50)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--variation", default="realistic", help="none | realistic | one factor name")

@@ -31,6 +31,7 @@ from fitrl.common.io import write_json_atomic
 from fitrl.common.lock import check_free, hold
 from fitrl.episodes import actor_policy, episode_keys, episode_seed, make_policy_env, policy_tasks, rollout_steps
 from fitrl.models.saved_actor import load_actor, save_actor
+from fitrl.training.kept import resolve_which
 from fitrl.training.logs import RunLogger
 from fitrl.transforms.task_encoding import strip_task_encoding
 
@@ -133,6 +134,10 @@ def distill(run_dir: str | Path, out: str = "student", epochs: int = 60, batch_s
             max_samples: int | None = None) -> dict:
     """Run the distillation stage; returns the summary written to ``<out>/distill.json``.
 
+    ``teacher`` names the teachers' actor: ``best``, ``final``, ``step:N`` or ``kept:MODE``, the step
+    ``eval.select=MODE`` would have kept (:func:`fitrl.training.kept.resolve_which`; the summary's
+    ``teacher`` is the weights it read, ``teacher_asked`` what was given).
+
     The teacher run folder is held (:mod:`fitrl.common.lock`) from the first write to the end: a
     second distillation, or a training still writing the teachers, is refused naming its PID."""
     with ExitStack() as lock:
@@ -147,6 +152,7 @@ def _distill(lock: ExitStack, run_dir: Path, out: str, epochs: int, batch_size: 
         raise FileNotFoundError(f"run folder {run_dir} does not exist")
     check_free(run_dir)
     out_dir = student_dir(run_dir, out)
+    asked, teacher = teacher, resolve_which(run_dir, teacher)  # kept:MODE -> the weights of that key's step
     teacher_actor, meta = load_actor(run_dir, teacher)
     _check_teacher(run_dir, meta)
     lock.enter_context(hold(run_dir))  # read-only checks passed: from here on this process writes
@@ -189,6 +195,7 @@ def _distill(lock: ExitStack, run_dir: Path, out: str, epochs: int, batch_size: 
         "algo": "distilled", "method": "fvfc-mtrl-pd", "obs_shape": [m, d_enc - num_tasks], "task_encoding": False,
         "network": {k: list(v) if isinstance(v, tuple) else v for k, v in student_net.items()},
         "teacher_run": str(run_dir), "teacher_weights": teacher, "fitrl_version": fitrl.__version__,
+        **({"teacher_asked": asked} if asked != teacher else {}),  # kept:MODE, as given
     }
     save_actor(out_dir, student, student_meta, "final", samples=int(data["observation"].shape[0]))
     save_actor(out_dir, student, student_meta, "best", samples=int(data["observation"].shape[0]))
@@ -198,6 +205,7 @@ def _distill(lock: ExitStack, run_dir: Path, out: str, epochs: int, batch_size: 
         "val_mse_loc": [float(h["val_mse_loc"][h["best_epoch"]]) for h in histories],
         "val_mse_scale": [float(h["val_mse_scale"][h["best_epoch"]]) for h in histories],
         "seconds": round(time.time() - t0, 1), "student_dir": str(out_dir), "teacher": teacher,
+        **({"teacher_asked": asked} if asked != teacher else {}),
         "histories": histories,
     }
     write_json_atomic(out_dir / "distill.json", json.loads(json.dumps(summary, default=float)))

@@ -22,6 +22,7 @@ from fitrl.episodes import CellResult, EpisodeRecord, actor_policy, evaluate_tas
 from fitrl.episodes.failure_causes import format_counts
 from fitrl.models.saved_actor import load_actor
 from fitrl.training.factory import ALGO_METHODS
+from fitrl.training.kept import resolve_which
 from fitrl.transforms.agent_env import make_agent_env
 from fitrl.transforms.controller import FVFCController
 from fitrl.transforms.methods import DEFAULT_CELL, method_spec
@@ -70,7 +71,7 @@ def evaluate_method(method: str, tasks: Sequence[Task], trials: int, seed: int, 
     if spec.learned:
         if run_dir is None:
             raise ValueError(f"method {method!r} is learned: give its run folder (--run RUN_DIR)")
-        actor, meta = load_actor(run_dir, which)
+        actor, meta = load_actor(run_dir, resolve_which(run_dir, which))
         check_run_method(method, meta, run_dir)
         pol = actor_policy(actor, meta)
 

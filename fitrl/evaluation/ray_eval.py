@@ -35,6 +35,7 @@ from fitrl.envs.variation import VariationConfig
 from fitrl.episodes import CellResult, EpisodeRecord
 from fitrl.evaluation.evaluate import check_run_method, evaluate_method
 from fitrl.models.saved_actor import META_FILE, load_actor, weights_file
+from fitrl.training.kept import resolve_which
 from fitrl.transforms.methods import method_spec
 
 __all__ = ["EVAL_BACKENDS", "EvalCell", "evaluate_cells"]
@@ -93,7 +94,7 @@ def evaluate_cells(cells: Sequence[EvalCell], *, backend: str = "ray", workers: 
         ConnectionError: no cluster at ``address``; a worker that died (names its cell).
     """
     check_choice("backend", backend, EVAL_BACKENDS)
-    cells = list(cells)
+    cells = [_resolved(c) for c in cells]  # kept:MODE read here, where the run's evaluation log is
     if workers is not None:
         check_int("workers", workers, lo=1)
     if backend == "local" or not cells:
@@ -104,6 +105,14 @@ def evaluate_cells(cells: Sequence[EvalCell], *, backend: str = "ray", workers: 
         raise ValueError(str(e)) from None
     files = [_run_files(c) for c in cells]  # a missing or foreign run fails here, before Ray starts
     return _on_ray(cells, files, workers, address, echo)
+
+
+def _resolved(cell: EvalCell) -> EvalCell:
+    """``cell`` with ``which="kept:MODE"`` replaced by the weights that hold that step's actor
+    (:func:`fitrl.training.kept.resolve_which`)."""
+    if cell.run_dir is None or not method_spec(cell.method).learned:
+        return cell
+    return replace(cell, which=resolve_which(cell.run_dir, cell.which))
 
 
 def _echoed(cell: EvalCell, echo) -> EvalCell:
