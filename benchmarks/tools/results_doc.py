@@ -208,7 +208,9 @@ RECIPES = (("default", "seeds_calibrated_5.json"), ("robust", "seeds_robust.json
 #: their files exist, the robust recipe's on FBCC's law, with 20 and with 100 episodes per validation cell
 RECIPES_IMPRATIO = (("default", "seeds_impratio_default5.json"), ("robust", "seeds_robust_impratio.json"),
                     ("robust, FBCC law", "seeds_robust_fbcc_impratio.json"),
-                    ("robust, FBCC law, 100 validation episodes", "seeds_robust_fbcc_v100_impratio.json"))
+                    ("robust, FBCC law, 100 validation episodes", "seeds_robust_fbcc_v100_impratio.json"),
+                    ("robust, FBCC law, 100 validation episodes, LayerNorm critics",
+                     "seeds_robust_fbcc_v100_ln_impratio.json"))
 #: every recipe comparison: (heading's cell, its files)
 RECIPE_SETS = (("The calibrated cell", RECIPES_IMPRATIO), ("The refit cell", RECIPES))
 FORCE_KEYS = (("axial_n", "axial N"), ("lateral_n", "lateral N"), ("moment_nm", "moment N·m"))
