@@ -29,10 +29,11 @@
 # eval.select=validation_worst (the weakest validation cell first) on FBCC's law in today's cell, seeds 1, 2, 4
 # (seeds_robust_fbcc_vworst_impratio.json): G1-G8 mean -2.5 / -5.12 / -1.87 points against validation; not used.
 # eval.validation_trials=100 on FBCC's law in today's cell, seeds 0-4 (seeds_robust_fbcc_v100_impratio.json): seed 3
-# keeps a better step (G1-G8 +6.0 points), the others the same, at 1.24-1.47x the training time; not set here
-# until DR on every seed (seeds 0, 1, 3, 4 measured: seeds_robust_fbcc_v100_dr*_impratio.json) and fitrl run are measured with it.
-# Not levers here (exist, unmeasured for this recipe): network.critic_layer_norm (RLPD LayerNorm; docs/
-# learning.md measured it on the default recipe: slower, level), env.episode.axial_reward_exempt=past_rim.
+# keeps a better step (G1-G8 +6.0 points), the others the same, at 1.24-1.47x the training time; DR on every seed
+# on the same terms (seeds_robust_fbcc_v100_dr*_impratio.json): PD - DR +4.45 points on G1-G8 (recipe_compare_fbcc_v100_impratio.json).
+# Not set here: fitrl run with it is measured on FBCC's law only (docs/robust.md).
+# network.critic_layer_norm (RLPD LayerNorm) on top of that, seeds 0-4 (seeds_robust_fbcc_v100_ln_impratio.json): level
+# (G1-G8 80.65 against 80.68 %), not used. Not a lever here (exists, unmeasured): env.episode.axial_reward_exempt=past_rim.
 fit:
   subtask_fits: interval
 reward:
