@@ -31,7 +31,8 @@
 # eval.validation_trials=100 on FBCC's law in today's cell, seeds 0-4 (seeds_robust_fbcc_v100_impratio.json): seed 3
 # keeps a better step (G1-G8 +6.0 points), the others the same, at 1.24-1.47x the training time; DR on every seed
 # on the same terms (seeds_robust_fbcc_v100_dr*_impratio.json): PD - DR +4.45 points on G1-G8 (recipe_compare_fbcc_v100_impratio.json).
-# Not set here: fitrl run with it is measured on FBCC's law only (docs/robust.md).
+# Not set here: fitrl run --config robust-fbcc with it (robust_fbcc_v100_run_impratio.json) kept the same actors and
+# results as without, in 35.7 instead of 27.0 min; the FVFC law's run with it is not measured.
 # network.critic_layer_norm (RLPD LayerNorm) on top of that, seeds 0-4 (seeds_robust_fbcc_v100_ln_impratio.json): level
 # (G1-G8 80.65 against 80.68 %), not used. Not a lever here (exists, unmeasured): env.episode.axial_reward_exempt=past_rim.
 fit:
