@@ -10,7 +10,8 @@ import pytest
 import torch
 
 from fitrl.cli.train import run_train
-from fitrl.models.saved_actor import check_which, load_actor, weights_file
+from fitrl.models.saved_actor import load_actor, weights_file
+from fitrl.training.kept import check_which_arg
 from fitrl.training.trainer import kept_step
 
 QUIET = {"echo": lambda *a, **k: None}
@@ -23,7 +24,7 @@ def test_weights_file_names_and_refusals():
         with pytest.raises(ValueError, match=rf"^which={bad!r}: expected 'final', 'best' or 'step:N'"):
             weights_file(bad)
     with pytest.raises(argparse.ArgumentTypeError, match=r"which='step:x'"):
-        check_which("step:x")
+        check_which_arg("step:x")
 
 
 @pytest.fixture(scope="module")

@@ -291,7 +291,7 @@ def training_record(run: Path) -> dict:
     return {"steps": summary.get("steps"), "train_seconds": summary.get("wall_s"),
             "best_step": best.get("step"), "best_mean_success": best.get("mean_success"),
             "best_key": (summary.get("best") or {}).get("key"), "train_evals": [record(e) for e in evals],
-            "kept_by": kept_steps(run)}
+            "kept_by": kept_steps(run, evals)}
 
 
 def _train_job(name: str, run: Path, config: str, overrides: list[str], log: Path) -> Job | None:

@@ -47,7 +47,6 @@ __all__ = [
     "META_FILE",
     "WEIGHT_FILES",
     "build_actor",
-    "check_which",
     "load_actor",
     "load_tensor_file",
     "read_meta",
@@ -73,17 +72,6 @@ def weights_file(which: str) -> str:
     if head == "step" and n.isdigit():
         return f"actors/step_{int(n):012d}.pt"
     raise ValueError(f"which={which!r}: expected {_WHICH}")
-
-
-def check_which(which: str) -> str:
-    """``which`` if :func:`weights_file` accepts it; an argparse ``type`` (its error message names the value)."""
-    import argparse
-
-    try:
-        weights_file(which)
-    except ValueError as e:
-        raise argparse.ArgumentTypeError(str(e)) from None
-    return which
 
 
 def save_actor(run_dir: str | os.PathLike, actor: torch.nn.Module, meta: dict, which: str = "final",

@@ -45,13 +45,14 @@ def _select_untrained(run_dir: Path) -> bool:
     return bool(OmegaConf.load(cfg).eval.get("select_untrained", False)) if cfg.is_file() else False
 
 
-def kept_steps(run_dir: str | os.PathLike) -> dict[str, int | None]:
-    """The step each select mode keeps from the run's evaluations (the validation modes only where every
-    evaluation has validation cells), through :func:`fitrl.training.trainer.kept_step`."""
+def kept_steps(run_dir: str | os.PathLike, evals: list[dict] | None = None) -> dict[str, int | None]:
+    """The step each select mode keeps from the run's evaluations (``evals``, read from the run when not given;
+    the validation modes only where every evaluation has validation cells), through
+    :func:`fitrl.training.trainer.kept_step`."""
     from fitrl.training.trainer import kept_step
 
     run_dir = Path(run_dir)
-    evals, untrained = read_evals(run_dir), _select_untrained(run_dir)
+    evals, untrained = read_evals(run_dir) if evals is None else evals, _select_untrained(run_dir)
     modes = [m for m in SELECT_MODES if m not in VALIDATION_SELECT_MODES or all(e.get("validation") for e in evals)]
     return {m: kept_step(evals, m, untrained) for m in modes}
 
@@ -95,8 +96,12 @@ def check_which_arg(which: str) -> str:
     import argparse
 
     try:
-        if _mode(which) is None:
+        mode = _mode(which)
+    except ValueError as e:  # kept:<unknown mode>
+        raise argparse.ArgumentTypeError(str(e)) from None
+    try:
+        if mode is None:
             weights_file(which)
     except ValueError as e:
-        raise argparse.ArgumentTypeError(f"{e}; or {_KEPT}" if "kept" not in str(e) else str(e)) from None
+        raise argparse.ArgumentTypeError(f"{e}; or {_KEPT}") from None
     return which
